@@ -1,0 +1,123 @@
+// Errors as values: every fallible upe call returns a Status. No exceptions, no heap.
+#pragma once
+
+#include <cstdarg>
+#include <cstdio>
+#include <cstring>
+
+namespace upe {
+
+enum class ErrorCode : int {
+  ok = 0,
+  invalid_argument,  // a caller-supplied value is out of range or non-finite
+  size_mismatch,     // a span or joint count does not match what the model expects
+  io_error,          // a file could not be opened or read
+  parse_error,       // a text format (BVH, ASF/AMC) is malformed
+  bad_magic,         // weights file does not start with the upe magic
+  unsupported_version,
+  wrong_endianness,
+  truncated,   // a size or offset points beyond the end of the data
+  misaligned,  // a payload offset breaks the format's alignment rule
+  bad_checksum,
+  bad_section,  // a section's own layout is inconsistent
+  unknown_required_section,
+  bad_tensor,  // tensor table entry inconsistent (dtype, rank, size)
+  missing_tensor,
+  shape_mismatch,  // tensors do not chain into a valid network
+  non_finite,      // NaN or Inf where only finite values are allowed
+  bad_skeleton,    // parent order, cycle, names, rest values
+  too_many_joints,
+  unknown_joint,
+  incompatible_model,  // a module trained against another core, wrong module kind
+};
+
+[[nodiscard]] inline const char* error_code_name(ErrorCode c) {
+  switch (c) {
+    case ErrorCode::ok:
+      return "ok";
+    case ErrorCode::invalid_argument:
+      return "invalid_argument";
+    case ErrorCode::size_mismatch:
+      return "size_mismatch";
+    case ErrorCode::io_error:
+      return "io_error";
+    case ErrorCode::parse_error:
+      return "parse_error";
+    case ErrorCode::bad_magic:
+      return "bad_magic";
+    case ErrorCode::unsupported_version:
+      return "unsupported_version";
+    case ErrorCode::wrong_endianness:
+      return "wrong_endianness";
+    case ErrorCode::truncated:
+      return "truncated";
+    case ErrorCode::misaligned:
+      return "misaligned";
+    case ErrorCode::bad_checksum:
+      return "bad_checksum";
+    case ErrorCode::bad_section:
+      return "bad_section";
+    case ErrorCode::unknown_required_section:
+      return "unknown_required_section";
+    case ErrorCode::bad_tensor:
+      return "bad_tensor";
+    case ErrorCode::missing_tensor:
+      return "missing_tensor";
+    case ErrorCode::shape_mismatch:
+      return "shape_mismatch";
+    case ErrorCode::non_finite:
+      return "non_finite";
+    case ErrorCode::bad_skeleton:
+      return "bad_skeleton";
+    case ErrorCode::too_many_joints:
+      return "too_many_joints";
+    case ErrorCode::unknown_joint:
+      return "unknown_joint";
+    case ErrorCode::incompatible_model:
+      return "incompatible_model";
+  }
+  return "unknown_error";
+}
+
+// A result code plus a human-readable message in a fixed buffer, so that
+// building an error never allocates (it may be produced on the per-frame path).
+class [[nodiscard]] Status {
+ public:
+  static constexpr int kMessageCapacity = 200;
+
+  Status() = default;
+
+  [[nodiscard]] static Status ok() { return Status(); }
+
+#if defined(__GNUC__) || defined(__clang__)
+  __attribute__((format(printf, 2, 3)))
+#endif
+  [[nodiscard]] static Status
+  error(ErrorCode code, const char* fmt, ...) {
+    Status s;
+    s.code_ = code;
+    va_list args;
+    va_start(args, fmt);
+    std::vsnprintf(s.message_, sizeof(s.message_), fmt, args);
+    va_end(args);
+    return s;
+  }
+
+  [[nodiscard]] bool is_ok() const { return code_ == ErrorCode::ok; }
+  explicit operator bool() const { return is_ok(); }
+  [[nodiscard]] ErrorCode code() const { return code_; }
+  [[nodiscard]] const char* message() const { return code_ == ErrorCode::ok ? "ok" : message_; }
+
+ private:
+  ErrorCode code_ = ErrorCode::ok;
+  char message_[kMessageCapacity] = {};
+};
+
+}  // namespace upe
+
+// Propagate a failed Status to the caller.
+#define UPE_TRY(expr)                   \
+  do {                                  \
+    ::upe::Status upe_try_s_ = (expr);  \
+    if (!upe_try_s_) return upe_try_s_; \
+  } while (0)
