@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# Installs what upe's build, tests, benchmarks and training need (Debian packages only).
+set -euo pipefail
+packages=(cmake g++ clang clang-format libglm-dev doctest-dev libtinygltf-dev libbenchmark-dev libeigen3-dev
+          python3-numpy python3-pytest python3-torch python3-tqdm python3-matplotlib libopenblas0-pthread)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "installing: ${missing[*]}"
+  SUDO=""
+  [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${missing[@]}" >/dev/null
+fi

@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# Sets up a fresh Debian machine and runs every test upe has:
+#   gcc build (native ISA) + ctest, clang build + ctest, ASan+UBSan build + ctest,
+#   scalar reference kernels forced + ctest, AVX2 build + ctest,
+#   the three ways to consume the library, Python tests, clang-format check.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+root=$(pwd)
+jobs=$(nproc)
+bash scripts/install_deps.sh
+
+stage() { printf '\n==== %s ====\n' "$*"; }
+
+build_and_test() {  # name, then extra cmake arguments
+  local name=$1
+  shift
+  stage "$name"
+  cmake -S . -B "build-ci/$name" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DUPE_BUILD_BENCHMARKS=OFF -DUPE_BUILD_EXAMPLES=ON "$@" >/dev/null
+  cmake --build "build-ci/$name" -j"$jobs"
+  ctest --test-dir "build-ci/$name" -j"$jobs" --output-on-failure
+}
+
+build_and_test gcc-native
+build_and_test clang -DCMAKE_CXX_COMPILER=clang++
+build_and_test asan-ubsan -DUPE_SANITIZE=address,undefined -DCMAKE_BUILD_TYPE=Debug
+build_and_test scalar -DUPE_FORCE_SCALAR=ON
+build_and_test avx2 "-DUPE_ARCH_FLAGS=-mavx2 -mfma -mf16c"
+
+stage "benchmarks build"
+cmake -S . -B build-ci/bench -DCMAKE_BUILD_TYPE=Release -DUPE_BUILD_TESTS=OFF >/dev/null
+cmake --build build-ci/bench -j"$jobs" --target upe_bench
+
+stage "consumers: find_package after install, add_subdirectory, plain -I"
+rm -rf build-ci/install
+cmake --install build-ci/gcc-native --prefix build-ci/install >/dev/null
+cmake -S tests/consumer -B build-ci/consumer-installed -DCMAKE_PREFIX_PATH="$root/build-ci/install" >/dev/null
+cmake --build build-ci/consumer-installed && build-ci/consumer-installed/consumer
+cmake -S tests/consumer -B build-ci/consumer-subdir -DUPE_CONSUMER_MODE=add_subdirectory >/dev/null
+cmake --build build-ci/consumer-subdir && build-ci/consumer-subdir/consumer
+g++ -std=c++17 -O2 -march=native -Wall -Wextra -Werror -I include tests/consumer/main.cpp -o build-ci/consumer-plain
+build-ci/consumer-plain
+
+stage "python tests"
+python_dirs=(weights_format)
+[ -d training/tests ] && python_dirs+=(training/tests)
+/usr/bin/python3 -m pytest -q "${python_dirs[@]}"
+
+stage "clang-format"
+files=$(git ls-files '*.hpp' '*.cpp' '*.h')
+clang-format --dry-run --Werror $files
+
+stage "all tests passed"
