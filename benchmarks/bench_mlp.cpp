@@ -29,12 +29,10 @@ upe::Mlp make_mlp(upe::WeightStorage storage) {
       w32[i][e] = n01(rng);
       w16[i][e] = storage == upe::WeightStorage::f16 ? upe::f32_to_f16(w32[i][e]) : upe::f32_to_bf16(w32[i][e]);
     }
-    src[std::size_t(i)] = {kSizes[i],
-                           kSizes[i + 1],
-                           storage,
-                           storage == upe::WeightStorage::f32 ? static_cast<const void*>(w32[i].data()) : w16[i].data(),
-                           bias[i].data(),
-                           {i + 1 < kLayers ? upe::Activation::relu : upe::Activation::linear, 0.0f}};
+    src[std::size_t(i)] = {
+        kSizes[i],      kSizes[i + 1],
+        storage,        storage == upe::WeightStorage::f32 ? static_cast<const void*>(w32[i].data()) : w16[i].data(),
+        bias[i].data(), {i + 1 < kLayers ? upe::Activation::relu : upe::Activation::linear, 0.0f}};
   }
   upe::Mlp mlp;
   if (!upe::Mlp::create(src, mlp)) std::abort();
@@ -54,10 +52,12 @@ void BM_Mlp(benchmark::State& state) {
     benchmark::ClobberMemory();
   }
   const double samples = double(state.iterations()) * batch;
-  state.counters["us_per_sample"] = benchmark::Counter(samples * 1e-6, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
-  state.counters["GFLOPs"] = benchmark::Counter(samples * 2.0 * double(mlp.macs_per_sample()) * 1e-9, benchmark::Counter::kIsRate);
-  state.counters["weight_GBps"] =
-      benchmark::Counter(double(state.iterations()) * double(mlp.packed_weight_bytes()) * 1e-9, benchmark::Counter::kIsRate);
+  state.counters["us_per_sample"] =
+      benchmark::Counter(samples * 1e-6, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+  state.counters["GFLOPs"] =
+      benchmark::Counter(samples * 2.0 * double(mlp.macs_per_sample()) * 1e-9, benchmark::Counter::kIsRate);
+  state.counters["weight_GBps"] = benchmark::Counter(
+      double(state.iterations()) * double(mlp.packed_weight_bytes()) * 1e-9, benchmark::Counter::kIsRate);
   state.SetLabel(std::string(upe::Mlp::backend_name()) + "/" + upe::storage_name(storage));
 }
 
@@ -65,5 +65,6 @@ void BM_Mlp(benchmark::State& state) {
 
 BENCHMARK(BM_Mlp)
     ->ArgNames({"storage", "batch"})
-    ->ArgsProduct({{int(upe::WeightStorage::f32), int(upe::WeightStorage::f16), int(upe::WeightStorage::bf16)}, {1, 64}})
+    ->ArgsProduct({{int(upe::WeightStorage::f32), int(upe::WeightStorage::f16), int(upe::WeightStorage::bf16)},
+                   {1, 64}})
     ->Unit(benchmark::kMicrosecond);

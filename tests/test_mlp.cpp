@@ -15,7 +15,7 @@ namespace {
 
 struct RandomNet {
   std::vector<int> sizes;
-  std::vector<std::vector<float>> w, b;          // f32 values
+  std::vector<std::vector<float>> w, b;         // f32 values
   std::vector<std::vector<std::uint16_t>> w16;  // 16-bit patterns when storage is 16-bit
   std::vector<upe::ActivationSpec> acts;
   upe::WeightStorage storage = upe::WeightStorage::f32;
@@ -23,9 +23,9 @@ struct RandomNet {
   RandomNet(std::vector<int> s, upe::WeightStorage st, unsigned seed) : sizes(std::move(s)), storage(st) {
     std::mt19937 rng(seed);
     std::normal_distribution<float> n01(0.0f, 1.0f);
-    const upe::ActivationSpec choices[] = {{upe::Activation::relu, 0},     {upe::Activation::leaky_relu, 0.2f},
-                                           {upe::Activation::tanh, 0},     {upe::Activation::silu, 0},
-                                           {upe::Activation::elu, 1.0f},   {upe::Activation::sigmoid, 0}};
+    const upe::ActivationSpec choices[] = {{upe::Activation::relu, 0},   {upe::Activation::leaky_relu, 0.2f},
+                                           {upe::Activation::tanh, 0},   {upe::Activation::silu, 0},
+                                           {upe::Activation::elu, 1.0f}, {upe::Activation::sigmoid, 0}};
     for (std::size_t i = 0; i + 1 < sizes.size(); ++i) {
       const int in = sizes[i], out = sizes[i + 1];
       const float scale = 1.0f / std::sqrt(float(in));
@@ -67,13 +67,20 @@ struct RandomNet {
 
   static double act(const upe::ActivationSpec& a, double v) {
     switch (a.kind) {
-      case upe::Activation::linear: return v;
-      case upe::Activation::relu: return v > 0 ? v : 0;
-      case upe::Activation::leaky_relu: return v > 0 ? v : v * a.param;
-      case upe::Activation::tanh: return std::tanh(v);
-      case upe::Activation::sigmoid: return 1 / (1 + std::exp(-v));
-      case upe::Activation::silu: return v / (1 + std::exp(-v));
-      case upe::Activation::elu: return v > 0 ? v : a.param * std::expm1(v);
+      case upe::Activation::linear:
+        return v;
+      case upe::Activation::relu:
+        return v > 0 ? v : 0;
+      case upe::Activation::leaky_relu:
+        return v > 0 ? v : v * a.param;
+      case upe::Activation::tanh:
+        return std::tanh(v);
+      case upe::Activation::sigmoid:
+        return 1 / (1 + std::exp(-v));
+      case upe::Activation::silu:
+        return v / (1 + std::exp(-v));
+      case upe::Activation::elu:
+        return v > 0 ? v : a.param * std::expm1(v);
     }
     return v;
   }
@@ -85,7 +92,8 @@ struct RandomNet {
       std::vector<double> next(static_cast<std::size_t>(out));
       for (int o = 0; o < out; ++o) {
         double acc = b[i][std::size_t(o)];
-        for (int k = 0; k < in; ++k) acc += double(w[i][std::size_t(o) * std::size_t(in) + std::size_t(k)]) * cur[std::size_t(k)];
+        for (int k = 0; k < in; ++k)
+          acc += double(w[i][std::size_t(o) * std::size_t(in) + std::size_t(k)]) * cur[std::size_t(k)];
         next[std::size_t(o)] = act(acts[i], acc);
       }
       cur = next;

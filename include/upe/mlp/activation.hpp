@@ -33,14 +33,22 @@ struct ActivationSpec {
     has_param = true;
   }
   ActivationSpec spec;
-  if (name == "linear") spec.kind = Activation::linear;
-  else if (name == "relu") spec.kind = Activation::relu;
-  else if (name == "leaky_relu") spec = {Activation::leaky_relu, has_param ? param : 0.01f};
-  else if (name == "tanh") spec.kind = Activation::tanh;
-  else if (name == "sigmoid") spec.kind = Activation::sigmoid;
-  else if (name == "silu") spec.kind = Activation::silu;
-  else if (name == "elu") spec = {Activation::elu, has_param ? param : 1.0f};
-  else return false;
+  if (name == "linear")
+    spec.kind = Activation::linear;
+  else if (name == "relu")
+    spec.kind = Activation::relu;
+  else if (name == "leaky_relu")
+    spec = {Activation::leaky_relu, has_param ? param : 0.01f};
+  else if (name == "tanh")
+    spec.kind = Activation::tanh;
+  else if (name == "sigmoid")
+    spec.kind = Activation::sigmoid;
+  else if (name == "silu")
+    spec.kind = Activation::silu;
+  else if (name == "elu")
+    spec = {Activation::elu, has_param ? param : 1.0f};
+  else
+    return false;
   if (has_param && spec.kind != Activation::leaky_relu && spec.kind != Activation::elu) return false;
   out = spec;
   return true;

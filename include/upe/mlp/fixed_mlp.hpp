@@ -48,9 +48,9 @@ class FixedMlp {
     for (int i = 0; i < kLayers; ++i) {
       const Mlp::Layer& l = mlp.layer(i);
       if (l.in != kSizes[static_cast<std::size_t>(i)] || l.out != kSizes[static_cast<std::size_t>(i) + 1])
-        return Status::error(ErrorCode::shape_mismatch, "fixed MLP layer %d expects [%d, %d], the weights have [%d, %d]",
-                             i, kSizes[static_cast<std::size_t>(i) + 1], kSizes[static_cast<std::size_t>(i)], l.out,
-                             l.in);
+        return Status::error(ErrorCode::shape_mismatch,
+                             "fixed MLP layer %d expects [%d, %d], the weights have [%d, %d]", i,
+                             kSizes[static_cast<std::size_t>(i) + 1], kSizes[static_cast<std::size_t>(i)], l.out, l.in);
     }
     out.mlp_ = std::move(mlp);
     return Status::ok();
@@ -67,7 +67,8 @@ class FixedMlp {
     run_layers(ctx, input.data(), batch, std::make_index_sequence<kLayers>{});
     const float* result = (kLayers % 2 == 1) ? ctx.a : ctx.b;
     for (int s = 0; s < batch; ++s)
-      for (int o = 0; o < kOutput; ++o) output[static_cast<std::size_t>(s * kOutput + o)] = result[s * kScratchWidth + o];
+      for (int o = 0; o < kOutput; ++o)
+        output[static_cast<std::size_t>(s * kOutput + o)] = result[s * kScratchWidth + o];
     return Status::ok();
   }
 

@@ -17,6 +17,7 @@
 #include "upe/mlp/storage.hpp"
 #include "upe/span.hpp"
 #include "upe/status.hpp"
+#include "upe/weights/half.hpp"
 
 namespace upe {
 
@@ -66,8 +67,8 @@ class Mlp {
       if (l.in <= 0 || l.out <= 0 || l.in > kMaxWidth || l.out > kMaxWidth)
         return Status::error(ErrorCode::shape_mismatch, "MLP layer %zu has shape [%d, %d]", i, l.out, l.in);
       if (i > 0 && l.in != layers[i - 1].out)
-        return Status::error(ErrorCode::shape_mismatch, "MLP layer %zu takes %d inputs but layer %zu gives %d", i,
-                             l.in, i - 1, layers[i - 1].out);
+        return Status::error(ErrorCode::shape_mismatch, "MLP layer %zu takes %d inputs but layer %zu gives %d", i, l.in,
+                             i - 1, layers[i - 1].out);
       if (l.storage != storage)
         return Status::error(ErrorCode::shape_mismatch, "MLP layer %zu stores %s weights, layer 0 %s", i,
                              storage_name(l.storage), storage_name(storage));
@@ -135,7 +136,8 @@ class Mlp {
       for (std::size_t e = 0; e < static_cast<std::size_t>(l.in) * static_cast<std::size_t>(l.out); ++e) {
         float v;
         std::memcpy(&v, reinterpret_cast<const unsigned char*>(w) + 4 * e, 4);
-        if (!std::isfinite(v)) return Status::error(ErrorCode::non_finite, "MLP layer %d: weight %zu is not finite", i, e);
+        if (!std::isfinite(v))
+          return Status::error(ErrorCode::non_finite, "MLP layer %d: weight %zu is not finite", i, e);
       }
       pack_as(w, l, reinterpret_cast<float*>(dst));
     } else {
@@ -143,9 +145,8 @@ class Mlp {
       for (std::size_t e = 0; e < static_cast<std::size_t>(l.in) * static_cast<std::size_t>(l.out); ++e) {
         std::uint16_t v;
         std::memcpy(&v, reinterpret_cast<const unsigned char*>(w) + 2 * e, 2);
-        // Exponent all ones is Inf/NaN in both f16 (5-bit exponent) and bf16 (8-bit).
-        const bool bad = storage_ == WeightStorage::f16 ? (v & 0x7C00u) == 0x7C00u : (v & 0x7F80u) == 0x7F80u;
-        if (bad) return Status::error(ErrorCode::non_finite, "MLP layer %d: weight %zu is not finite", i, e);
+        const bool finite = storage_ == WeightStorage::f16 ? f16_bits_finite(v) : bf16_bits_finite(v);
+        if (!finite) return Status::error(ErrorCode::non_finite, "MLP layer %d: weight %zu is not finite", i, e);
       }
       pack_as(w, l, reinterpret_cast<std::uint16_t*>(dst));
     }
@@ -211,8 +212,8 @@ class MlpContext {
   // For a context shared by several models run one after another.
   [[nodiscard]] static Status create_for_width(int max_padded_width, int max_batch, MlpContext& out) {
     if (max_batch < 1 || max_padded_width < 1)
-      return Status::error(ErrorCode::invalid_argument, "MlpContext: max_batch %d and width %d must be >= 1",
-                           max_batch, max_padded_width);
+      return Status::error(ErrorCode::invalid_argument, "MlpContext: max_batch %d and width %d must be >= 1", max_batch,
+                           max_padded_width);
     MlpContext c;
     c.stride_ = max_padded_width;
     c.max_batch_ = max_batch;
@@ -242,8 +243,8 @@ namespace detail {
     return Status::error(ErrorCode::size_mismatch, "MLP input holds %zu floats, expected %zu (%d x %d)", input.size(),
                          need_in, batch, mlp.input_size());
   if (output.size() != need_out)
-    return Status::error(ErrorCode::size_mismatch, "MLP output holds %zu floats, expected %zu (%d x %d)",
-                         output.size(), need_out, batch, mlp.output_size());
+    return Status::error(ErrorCode::size_mismatch, "MLP output holds %zu floats, expected %zu (%d x %d)", output.size(),
+                         need_out, batch, mlp.output_size());
   for (std::size_t i = 0; i < need_in; ++i)
     if (!std::isfinite(input[i])) return Status::error(ErrorCode::non_finite, "MLP input %zu is not finite", i);
   return Status::ok();

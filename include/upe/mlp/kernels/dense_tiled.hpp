@@ -65,8 +65,8 @@ inline void dense_tile(const storage_element_t<St>* panel, const float* bias, in
 // `packed` is in the layout of packing.hpp with panel width R * kWidth,
 // `bias` is zero-padded to padded_out, y rows hold at least padded_out floats.
 template <class V, WeightStorage St>
-inline void dense_tiled(const storage_element_t<St>* packed, const float* bias, int padded_out, int in,
-                        const float* x, std::ptrdiff_t x_stride, int batch, float* y, std::ptrdiff_t y_stride) {
+inline void dense_tiled(const storage_element_t<St>* packed, const float* bias, int padded_out, int in, const float* x,
+                        std::ptrdiff_t x_stride, int batch, float* y, std::ptrdiff_t y_stride) {
   constexpr int P = V::kRegsPerPanel * V::kWidth;
   constexpr int kMaxS = V::kMaxSamples;
   for (int p = 0; p < padded_out / P; ++p) {
@@ -80,12 +80,23 @@ inline void dense_tiled(const storage_element_t<St>* packed, const float* bias, 
     float* yr = y + s0 * y_stride + p * P;
     // Tails get their own fully unrolled tile so the accumulators stay in registers.
     switch (rest) {
-      case 0: break;
-      case 1: dense_tile<V, St, 1>(panel, b, in, xr, x_stride, yr, y_stride); break;
-      case 2: dense_tile<V, St, 2>(panel, b, in, xr, x_stride, yr, y_stride); break;
-      case 3: dense_tile<V, St, (3 < kMaxS ? 3 : 1)>(panel, b, in, xr, x_stride, yr, y_stride); break;
-      case 4: dense_tile<V, St, (4 < kMaxS ? 4 : 1)>(panel, b, in, xr, x_stride, yr, y_stride); break;
-      case 5: dense_tile<V, St, (5 < kMaxS ? 5 : 1)>(panel, b, in, xr, x_stride, yr, y_stride); break;
+      case 0:
+        break;
+      case 1:
+        dense_tile<V, St, 1>(panel, b, in, xr, x_stride, yr, y_stride);
+        break;
+      case 2:
+        dense_tile<V, St, 2>(panel, b, in, xr, x_stride, yr, y_stride);
+        break;
+      case 3:
+        dense_tile<V, St, (3 < kMaxS ? 3 : 1)>(panel, b, in, xr, x_stride, yr, y_stride);
+        break;
+      case 4:
+        dense_tile<V, St, (4 < kMaxS ? 4 : 1)>(panel, b, in, xr, x_stride, yr, y_stride);
+        break;
+      case 5:
+        dense_tile<V, St, (5 < kMaxS ? 5 : 1)>(panel, b, in, xr, x_stride, yr, y_stride);
+        break;
       default:
         for (int s = 0; s < rest; ++s)
           dense_tile<V, St, 1>(panel, b, in, xr + s * x_stride, x_stride, yr + s * y_stride, y_stride);

@@ -24,8 +24,10 @@ inline void pack_panels(const T* w_rowmajor, int out, int in, int panel, T* dst)
       for (int i = 0; i < panel; ++i) {
         const int o = p * panel + i;
         T v;
-        if (o < out) std::memcpy(&v, w_rowmajor + static_cast<std::ptrdiff_t>(o) * in + k, sizeof(T));
-        else v = T(0);
+        if (o < out)
+          std::memcpy(&v, w_rowmajor + static_cast<std::ptrdiff_t>(o) * in + k, sizeof(T));
+        else
+          v = T(0);
         dst[(static_cast<std::ptrdiff_t>(p) * in + k) * panel + i] = v;
       }
 }

@@ -16,9 +16,12 @@ inline constexpr int kPanel = 1;  // row-major: packing is the identity
 
 template <WeightStorage St>
 [[nodiscard]] inline float weight_to_f32(storage_element_t<St> w) {
-  if constexpr (St == WeightStorage::f32) return w;
-  else if constexpr (St == WeightStorage::f16) return f16_to_f32(w);
-  else return bf16_to_f32(w);
+  if constexpr (St == WeightStorage::f32)
+    return w;
+  else if constexpr (St == WeightStorage::f16)
+    return f16_to_f32(w);
+  else
+    return bf16_to_f32(w);
 }
 
 template <WeightStorage St>
