@@ -5,6 +5,12 @@
 #include <cstdio>
 #include <cstring>
 
+#if defined(__GNUC__) || defined(__clang__)
+#define UPE_PRINTF_FORMAT(fmt_index, args_index) __attribute__((format(printf, fmt_index, args_index)))
+#else
+#define UPE_PRINTF_FORMAT(fmt_index, args_index)
+#endif
+
 namespace upe {
 
 enum class ErrorCode : int {
@@ -89,11 +95,8 @@ class [[nodiscard]] Status {
 
   [[nodiscard]] static Status ok() { return Status(); }
 
-#if defined(__GNUC__) || defined(__clang__)
-  __attribute__((format(printf, 2, 3)))
-#endif
-  [[nodiscard]] static Status
-  error(ErrorCode code, const char* fmt, ...) {
+  // printf-style message; the format attribute lets the compiler check arguments.
+  [[nodiscard]] static Status error(ErrorCode code, const char* fmt, ...) UPE_PRINTF_FORMAT(2, 3) {
     Status s;
     s.code_ = code;
     va_list args;
