@@ -1,0 +1,8 @@
+import os
+import sys
+
+import torch
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+torch.set_num_threads(1)
+DATA = os.environ.get("UPE_DATA", os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared", "data"))

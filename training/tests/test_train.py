@@ -1,0 +1,56 @@
+import os
+
+import numpy as np
+import torch
+
+from conftest import DATA
+from upe_train import anchor, bvh, dataset, export, mapping, models, normalise, train
+
+
+def _poses():
+    m = bvh.load(os.path.join(DATA, "cmu_mocap/m21_reduced_60fps/kick.bvh"))
+    c = mapping.to_anchor(m, 5)
+    Q, _, _ = normalise.normalise(c.positions)
+    P = np.concatenate([Q, dataset.mirror_pose(Q)]).astype(np.float32)
+    O = np.broadcast_to(c.offsets, P.shape).astype(np.float32).copy()
+    return P, O
+
+
+def test_rebuild_exact_for_own_offsets():
+    P, O = _poses()
+    p = torch.from_numpy(P[:8])
+    assert torch.allclose(models.rebuild(p, torch.from_numpy(O[:8])), p, atol=2e-3)
+    r = models.rebuild(p, 2 * torch.from_numpy(O[:8]))
+    assert torch.allclose(r, 2 * models.rebuild(p, torch.from_numpy(O[:8])), atol=1e-5)
+
+
+def test_tiny_core_training_loss_decreases_and_is_deterministic():
+    P, O = _poses()
+    cfg = train.CoreConfig(steps=40, batch=64, width=128, seed=3, lr=2e-3)
+    _, h = train.train_core(P, O, cfg, progress=False)
+    _, h2 = train.train_core(P, O, cfg, progress=False)
+    assert np.mean(h.loss[-5:]) < 0.5 * np.mean(h.loss[:5])
+    assert h.loss == h2.loss
+
+
+def test_export_round_trip(tmp_path):
+    P, _ = _poses()
+    torch.manual_seed(0)
+    m = models.Core(width=64)
+    path = str(tmp_path / "core.upew")
+    cid = export.export_core(m, path)
+    f = export.upe_weights.read(path)
+    assert f.core_id == cid and f.module_kind == "core" and f.skeleton["names"] == anchor.NAMES
+    layers = export.upe_weights.mlp_layers(f, "encoder")
+    assert [w.shape for w, *_ in layers] == [(64, 156), (64, 64), (64, 64), (288, 64)]
+    back = export.load_core(path)
+    x = torch.from_numpy(P[:16])
+    with torch.no_grad():
+        a, b = m(x)[0], back(x)[0]
+    assert torch.equal(a, b)
+    t = models.Topology(21, width=32, ik_width=32)
+    sk = {"names": [f"j{i}" for i in range(21)], "parents": np.arange(-1, 20, dtype=np.int32),
+          "offsets": np.zeros((21, 3), np.float32), "rotations": np.tile(np.float32([1, 0, 0, 0]), (21, 1))}
+    export.export_topology(t, str(tmp_path / "t.upew"), "m21", cid, sk, dtype="f16")
+    g = export.upe_weights.read(str(tmp_path / "t.upew"))
+    assert len(export.upe_weights.mlp_layers(g, "ik")) == 5 and g.core_id == cid

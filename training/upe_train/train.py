@@ -1,0 +1,107 @@
+"""Training loops. ``train_core``: the anchor autoencoder with
+L = L_rec + lambda_o L_o + lambda_aug L_aug (squared errors in metres^2, mean over
+joints and coordinates):
+  L_rec = |d_p(z, d_o(z_o)) - pose|^2
+  L_o   = |d_o(z_o) - offsets|^2
+  L_aug = |d_p(z, o') - rebuild(pose, o')|^2, o' = augment_offsets(offsets)
+Seeded and deterministic on CPU (one thread, deterministic algorithms).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import List, Optional
+
+import numpy as np
+import torch
+
+from . import models
+
+
+@dataclass
+class CoreConfig:
+    steps: int = 20000
+    batch: int = 256
+    lr: float = 1e-3
+    lambda_o: float = 1.0
+    lambda_aug: float = 1.0
+    seed: int = 0
+    device: str = "cpu"
+    width: int = 768
+    log_every: int = 50
+
+
+@dataclass
+class History:
+    loss: List[float] = field(default_factory=list)
+    rec: List[float] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+def seed_everything(seed: int) -> torch.Generator:
+    torch.manual_seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.use_deterministic_algorithms(True)
+    g = torch.Generator()
+    g.manual_seed(seed)
+    return g
+
+
+def core_losses(model: models.Core, pose, off, gen):
+    rec, off_hat, z, _ = model(pose)
+    l_rec = ((rec - pose) ** 2).mean()
+    l_o = ((off_hat - off) ** 2).mean()
+    o2 = models.augment_offsets(off.cpu(), gen).to(pose.device)
+    target = models.rebuild(pose, o2)
+    l_aug = ((model.decode(z, o2) - target) ** 2).mean()
+    return l_rec, l_o, l_aug
+
+
+def train_core(poses: np.ndarray, offsets: np.ndarray, cfg: CoreConfig, progress: bool = True,
+               model: Optional[models.Core] = None):
+    """Trains (or continues) a Core on poses/offsets [N, 52, 3]; returns (model, History)."""
+    gen = seed_everything(cfg.seed)
+    model = model or models.Core(width=cfg.width)
+    model.to(cfg.device)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(cfg.steps, 1), eta_min=cfg.lr * 0.05)
+    P = torch.from_numpy(poses)
+    O = torch.from_numpy(offsets)
+    hist = History()
+    t0 = time.time()
+    it = range(cfg.steps)
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(it, desc="core", dynamic_ncols=True)
+    for step in it:
+        idx = torch.randint(0, P.shape[0], (min(cfg.batch, P.shape[0]),), generator=gen)
+        pose, off = P[idx].to(cfg.device), O[idx].to(cfg.device)
+        l_rec, l_o, l_aug = core_losses(model, pose, off, gen)
+        loss = l_rec + cfg.lambda_o * l_o + cfg.lambda_aug * l_aug
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+        hist.loss.append(float(loss))
+        hist.rec.append(float(l_rec))
+        if progress and step % cfg.log_every == 0:
+            it.set_postfix(loss=f"{float(loss):.2e}", rec_cm=f"{float(l_rec) ** 0.5 * 100:.2f}")
+    hist.seconds = time.time() - t0
+    return model, hist
+
+
+@torch.no_grad()
+def eval_core(model: models.Core, poses: np.ndarray, batch: int = 4096, device: str = "cpu") -> dict:
+    """Reconstruction MPJPE (cm) over all 52 joints. Disentanglement (the paper's
+    k-means protocol) is not implemented yet."""
+    model.eval()
+    errs = []
+    for i in range(0, poses.shape[0], batch):
+        p = torch.from_numpy(poses[i : i + batch]).to(device)
+        rec = model(p)[0]
+        errs.append((rec - p).norm(dim=-1).mean(-1).cpu().numpy())
+    e = np.concatenate(errs) if errs else np.zeros(0)
+    model.train()
+    return {"reconstruction_cm": float(e.mean() * 100) if e.size else float("nan"), "frames": int(e.size)}
