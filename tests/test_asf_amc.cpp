@@ -373,6 +373,8 @@ TEST_CASE("asf/amc: malformed files are parse errors naming the line") {
       {"AMC: frame numbers skip", asf, replace_line(amc, 7, "3"), "AMC", 7},
       {"AMC: data before a frame number", asf, replace_line(amc, 4, "up 1"), "AMC", 4},
       {"AMC: bone without dofs given values", asf, replace_line(amc, 9, "side 1"), "AMC", 9},
+      {"AMC: a frame without one of its bones", asf, replace_line(amc, 6, ""), "AMC", 4},
+      {"AMC: bare frame numbers", asf, std::string(":DEGREES\n1\n2\n3\n"), "AMC", 2},
   };
   for (const Case& c : cases) {
     INFO(std::string(c.what));

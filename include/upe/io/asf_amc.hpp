@@ -556,6 +556,7 @@ class AmcReader {
     double angle = asf_.angle_to_rad;
     long long expected_frame = -1;
     bool in_frame = false;
+    int frame_line = 0;
     std::string_view line;
     while (lines_.next_data(line)) {
       const int ln = lines_.line_number();
@@ -569,7 +570,8 @@ class AmcReader {
       }
       long long number = 0;
       if (text::trim(rest).empty() && text::parse_int(tok, -1000000000LL, 1000000000LL, number)) {
-        if (in_frame) UPE_TRY(emit_frame());
+        if (in_frame) UPE_TRY(emit_frame(frame_line));
+        frame_line = ln;
         if (expected_frame >= 0 && number != expected_frame)
           return Status::error(ErrorCode::parse_error, "AMC line %d: frame %lld, expected %lld", ln, number,
                                expected_frame);
@@ -580,7 +582,7 @@ class AmcReader {
       if (!in_frame) return err_token("AMC", ln, "expected a frame number, found", tok);
       UPE_TRY(bone_line(tok, rest, ln, angle));
     }
-    if (in_frame) UPE_TRY(emit_frame());
+    if (in_frame) UPE_TRY(emit_frame(frame_line));
     return Status::ok();
   }
 
@@ -620,9 +622,14 @@ class AmcReader {
     return Status::ok();
   }
 
-  // The rotation order of a bone comes from its dof list, even in frames where
-  // the bone is missing (its angles are then zero anyway).
-  [[nodiscard]] Status emit_frame() {
+  // Every bone with degrees of freedom must appear in every frame (CMU files
+  // are fully specified). This also bounds memory by the text size: a file of
+  // bare frame numbers cannot make the reader allocate joint_count poses each.
+  [[nodiscard]] Status emit_frame(int frame_line) {
+    for (std::size_t b = 0; b < asf_.bones.size(); ++b)
+      if (asf_.bones[b].dof_count > 0 && !poses_[b].seen)
+        return Status::error(ErrorCode::parse_error, "AMC line %d: the frame does not give bone '%s'", frame_line,
+                             text::TokenExcerpt(asf_.bones[b].name).c_str());
     const std::size_t n = static_cast<std::size_t>(asf_.skeleton.joint_count());
     const std::size_t base = m_.local_rotations.size();
     m_.local_rotations.resize(base + n, glm::quat(1, 0, 0, 0));
