@@ -1,9 +1,13 @@
 // Activations the training side uses, applied in place after a dense layer.
 #pragma once
 
+#include <charconv>
 #include <cmath>
 #include <cstddef>
 #include <string_view>
+#include <system_error>
+
+#include "upe/status.hpp"
 
 namespace upe {
 
@@ -14,44 +18,43 @@ struct ActivationSpec {
   float param = 0.0f;  // leaky_relu slope, elu alpha
 };
 
-// Parses "relu", "leaky_relu:0.2", "elu:1.0", ... (the weights format's `N.activations` entries).
-[[nodiscard]] inline bool parse_activation(std::string_view text, ActivationSpec& out) {
-  std::string_view name = text;
-  float param = 0.0f;
-  bool has_param = false;
-  const std::size_t colon = text.find(':');
-  if (colon != std::string_view::npos) {
-    name = text.substr(0, colon);
-    const std::string_view value = text.substr(colon + 1);
-    char buf[32];
-    if (value.empty() || value.size() >= sizeof(buf)) return false;
-    value.copy(buf, value.size());
-    buf[value.size()] = '\0';
-    char* end = nullptr;
-    param = std::strtof(buf, &end);
-    if (end != buf + value.size() || !std::isfinite(param)) return false;
-    has_param = true;
+// Parses one token of a network's `N.activations` list (weights_format/SPEC.md):
+// "relu", "leaky_relu:0.2" (slope, default 0.01), "elu:1.0" (alpha, default 1), ...
+[[nodiscard]] inline Status parse_activation(std::string_view token, ActivationSpec& out) {
+  struct Entry {
+    std::string_view name;
+    Activation kind;
+    float default_param;
+    bool takes_param;
+  };
+  static constexpr Entry kEntries[] = {
+      {"linear", Activation::linear, 0.0f, false},
+      {"relu", Activation::relu, 0.0f, false},
+      {"leaky_relu", Activation::leaky_relu, 0.01f, true},
+      {"tanh", Activation::tanh, 0.0f, false},
+      {"sigmoid", Activation::sigmoid, 0.0f, false},
+      {"silu", Activation::silu, 0.0f, false},
+      {"elu", Activation::elu, 1.0f, true},
+  };
+  const std::size_t colon = token.find(':');
+  const std::string_view name = token.substr(0, colon);
+  for (const Entry& e : kEntries) {
+    if (e.name != name) continue;
+    ActivationSpec spec{e.kind, e.default_param};
+    if (colon != std::string_view::npos) {
+      const std::string_view text = token.substr(colon + 1);
+      // from_chars: locale-independent, unlike strtof.
+      const auto r = std::from_chars(text.data(), text.data() + text.size(), spec.param);
+      if (!e.takes_param || text.empty() || r.ec != std::errc() || r.ptr != text.data() + text.size() ||
+          !std::isfinite(spec.param))
+        return Status::error(ErrorCode::parse_error, "activation '%.*s' has a bad parameter",
+                             static_cast<int>(token.size()), token.data());
+    }
+    out = spec;
+    return Status::ok();
   }
-  ActivationSpec spec;
-  if (name == "linear")
-    spec.kind = Activation::linear;
-  else if (name == "relu")
-    spec.kind = Activation::relu;
-  else if (name == "leaky_relu")
-    spec = {Activation::leaky_relu, has_param ? param : 0.01f};
-  else if (name == "tanh")
-    spec.kind = Activation::tanh;
-  else if (name == "sigmoid")
-    spec.kind = Activation::sigmoid;
-  else if (name == "silu")
-    spec.kind = Activation::silu;
-  else if (name == "elu")
-    spec = {Activation::elu, has_param ? param : 1.0f};
-  else
-    return false;
-  if (has_param && spec.kind != Activation::leaky_relu && spec.kind != Activation::elu) return false;
-  out = spec;
-  return true;
+  return Status::error(ErrorCode::parse_error, "unknown activation '%.*s'", static_cast<int>(token.size()),
+                       token.data());
 }
 
 // y[b*stride + i] for i < width, b < batch. Written as plain loops so the
