@@ -160,8 +160,9 @@ TEST_CASE("mlp: fixed-size variant equals the dynamic one and checks shapes") {
   static upe::FixedMlp<12, 16, 16, 5>::Context<4> fctx;
   REQUIRE(fixed.run(fctx, x, y_fixed, 3).is_ok());
   for (std::size_t i = 0; i < 15; ++i) CHECK(y_fixed[i] == y_dyn[i]);
-  CHECK(fixed.run(fctx, upe::Span<const float>(x.data(), 12 * 5), upe::Span<float>(y_fixed.data(), 5 * 5), 5).code() ==
-        upe::ErrorCode::size_mismatch);
+  // A batch larger than the fixed context holds is refused before anything runs.
+  std::vector<float> x5(5 * 12, 0.25f), y5(5 * 5);
+  CHECK(fixed.run(fctx, x5, y5, 5).code() == upe::ErrorCode::size_mismatch);
 
   upe::Mlp wrong;
   REQUIRE(net.build(wrong).is_ok());
