@@ -3,6 +3,7 @@
 
 #include <vector>
 
+#include "common.hpp"
 #include "upe/fk.hpp"
 
 namespace {
@@ -39,6 +40,7 @@ void BM_Fk(benchmark::State& state) {
   }
   state.counters["us_per_pose"] = benchmark::Counter(double(state.iterations()) * batch * 1e-6,
                                                      benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+  state.SetLabel(std::string("glm, compiled for ") + bench::limits().isa);
 }
 
 }  // namespace

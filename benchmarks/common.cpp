@@ -1,0 +1,438 @@
+#include "common.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <map>
+#include <memory>
+#include <random>
+#include <utility>
+
+#if defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))
+#include <immintrin.h>
+#elif defined(__aarch64__) && defined(__ARM_NEON)
+#include <arm_neon.h>
+#endif
+#include <time.h>
+#include <unistd.h>
+
+#include "upe/aligned_buffer.hpp"
+#include "upe/weights/half.hpp"
+
+namespace bench {
+
+// The clock Google Benchmark's default (CPU) time uses for one thread, so hot
+// and cold numbers are in the same unit and time lost to other processes on
+// this shared machine counts in neither.
+namespace {
+double thread_cpu_seconds() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
+}
+
+}  // namespace
+
+const std::vector<RefLayer>& model() {
+  static const std::vector<RefLayer> layers = [] {
+    std::mt19937 rng(42);
+    std::vector<RefLayer> ls(kLayers);
+    for (int i = 0; i < kLayers; ++i) {
+      RefLayer& l = ls[std::size_t(i)];
+      l.in = kSizes[i];
+      l.out = kSizes[i + 1];
+      l.relu = i + 1 < kLayers;
+      // He-style scale keeps activations O(1) through the ReLU stack.
+      std::normal_distribution<float> w(0.0f, std::sqrt(2.0f / float(l.in)));
+      std::uniform_real_distribution<float> b(-0.1f, 0.1f);
+      const std::size_t n = std::size_t(l.in) * std::size_t(l.out);
+      l.w.resize(n);
+      l.f16.resize(n);
+      l.bf16.resize(n);
+      for (std::size_t e = 0; e < n; ++e) {
+        l.w[e] = w(rng);
+        l.f16[e] = upe::f32_to_f16(l.w[e]);
+        l.bf16[e] = upe::f32_to_bf16(l.w[e]);
+      }
+      l.bias.resize(std::size_t(l.out));
+      for (float& v : l.bias) v = b(rng);
+    }
+    return ls;
+  }();
+  return layers;
+}
+
+std::size_t macs_per_sample() {
+  std::size_t m = 0;
+  for (const RefLayer& l : model()) m += std::size_t(l.in) * std::size_t(l.out);
+  return m;
+}
+
+double flops_per_sample() { return 2.0 * double(macs_per_sample()); }
+
+const std::vector<float>& input(int batch) {
+  static const std::vector<float> all = [] {
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+    std::vector<float> v(std::size_t(kMaxBatch) * kInput);
+    for (float& x : v) x = u(rng);
+    return v;
+  }();
+  static std::map<int, std::vector<float>> cache;
+  auto it = cache.find(batch);
+  if (it == cache.end())
+    it = cache.emplace(batch, std::vector<float>(all.begin(), all.begin() + std::ptrdiff_t(batch) * kInput)).first;
+  return it->second;
+}
+
+const std::vector<double>& reference(upe::WeightStorage storage, int batch) {
+  static std::map<std::pair<int, int>, std::vector<double>> cache;
+  const auto key = std::make_pair(int(storage), batch);
+  auto it = cache.find(key);
+  if (it != cache.end()) return it->second;
+  const std::vector<float>& x = input(batch);
+  std::vector<double> out(std::size_t(batch) * kOutput);
+  std::vector<double> a, b;
+  for (int s = 0; s < batch; ++s) {
+    a.assign(x.begin() + std::ptrdiff_t(s) * kInput, x.begin() + std::ptrdiff_t(s + 1) * kInput);
+    for (const RefLayer& l : model()) {
+      b.assign(std::size_t(l.out), 0.0);
+      for (int o = 0; o < l.out; ++o) {
+        double acc = l.bias[std::size_t(o)];
+        for (int k = 0; k < l.in; ++k) {
+          const std::size_t e = std::size_t(o) * std::size_t(l.in) + std::size_t(k);
+          const float w = storage == upe::WeightStorage::f32   ? l.w[e]
+                          : storage == upe::WeightStorage::f16 ? upe::f16_to_f32(l.f16[e])
+                                                               : upe::bf16_to_f32(l.bf16[e]);
+          acc += double(w) * a[std::size_t(k)];
+        }
+        b[std::size_t(o)] = l.relu && acc < 0.0 ? 0.0 : acc;
+      }
+      std::swap(a, b);
+    }
+    std::copy(a.begin(), a.end(), out.begin() + std::ptrdiff_t(s) * kOutput);
+  }
+  return cache.emplace(key, std::move(out)).first->second;
+}
+
+double max_error(const float* got, const std::vector<double>& ref) {
+  double worst = 0.0;
+  for (std::size_t i = 0; i < ref.size(); ++i) {
+    const double e = std::fabs(double(got[i]) - ref[i]) / std::max(1.0, std::fabs(ref[i]));
+    if (!(e <= worst)) worst = e;  // NaN propagates as "worst"
+  }
+  return worst;
+}
+
+bool check_output(benchmark::State& state, const float* got, upe::WeightStorage storage, int batch) {
+  const double err = max_error(got, reference(storage, batch));
+  if (err <= kTolerance) return true;
+  char msg[160];
+  std::snprintf(msg, sizeof(msg), "output differs from the double reference by %.3g (tolerance %.0e)", err, kTolerance);
+  state.SkipWithError(msg);
+  return false;
+}
+
+bool check_peer_output(benchmark::State& state, const float* got, int batch) {
+  if (!check_output(state, got, upe::WeightStorage::f32, batch)) return false;
+  const std::vector<float>& u = upe_f32_output(batch);
+  const std::vector<double> ud(u.begin(), u.end());
+  const double err = max_error(got, ud);
+  if (err <= kTolerance) return true;
+  char msg[160];
+  std::snprintf(msg, sizeof(msg), "output differs from upe's f32 output by %.3g (tolerance %.0e)", err, kTolerance);
+  state.SkipWithError(msg);
+  return false;
+}
+
+// ---- machine limits --------------------------------------------------------
+
+namespace {
+
+template <class F>
+double best_seconds(int runs, F&& f) {
+  double best = 1e30;
+  for (int r = 0; r < runs; ++r) {
+    const double t0 = thread_cpu_seconds();
+    f();
+    best = std::min(best, thread_cpu_seconds() - t0);
+  }
+  return best;
+}
+
+#if defined(__AVX512F__)
+constexpr const char* kIsa = "avx512";
+using vreg = __m512;
+constexpr int kLanes = 16;
+constexpr int kAcc = 24;  // 24 accumulators + 2 constants of 32 zmm
+inline vreg vset1(float v) { return _mm512_set1_ps(v); }
+inline vreg vfma(vreg a, vreg b, vreg c) { return _mm512_fmadd_ps(a, b, c); }
+inline vreg vadd(vreg a, vreg b) { return _mm512_add_ps(a, b); }
+inline vreg vload(const float* p) { return _mm512_load_ps(p); }
+inline float vsum(vreg a) {  // not _mm512_reduce_add_ps: GCC 12 PR 105593 under -Werror
+  alignas(64) float t[16];
+  _mm512_store_ps(t, a);
+  float s = 0.0f;
+  for (float v : t) s += v;
+  return s;
+}
+#elif defined(__AVX2__) && defined(__FMA__)
+constexpr const char* kIsa = "avx2+fma";
+using vreg = __m256;
+constexpr int kLanes = 8;
+constexpr int kAcc = 14;  // 14 accumulators + 2 constants of 16 ymm (more would spill)
+inline vreg vset1(float v) { return _mm256_set1_ps(v); }
+inline vreg vfma(vreg a, vreg b, vreg c) { return _mm256_fmadd_ps(a, b, c); }
+inline vreg vadd(vreg a, vreg b) { return _mm256_add_ps(a, b); }
+inline vreg vload(const float* p) { return _mm256_load_ps(p); }
+inline float vsum(vreg a) {
+  alignas(32) float t[8];
+  _mm256_store_ps(t, a);
+  return t[0] + t[1] + t[2] + t[3] + t[4] + t[5] + t[6] + t[7];
+}
+#elif defined(__aarch64__) && defined(__ARM_NEON)
+constexpr const char* kIsa = "neon";
+using vreg = float32x4_t;
+constexpr int kLanes = 4;
+constexpr int kAcc = 28;
+inline vreg vset1(float v) { return vdupq_n_f32(v); }
+inline vreg vfma(vreg a, vreg b, vreg c) { return vfmaq_f32(c, a, b); }
+inline vreg vadd(vreg a, vreg b) { return vaddq_f32(a, b); }
+inline vreg vload(const float* p) { return vld1q_f32(p); }
+inline float vsum(vreg a) { return vaddvq_f32(a); }
+#else
+constexpr const char* kIsa = "scalar";
+using vreg = float;
+constexpr int kLanes = 1;
+constexpr int kAcc = 16;
+inline vreg vset1(float v) { return v; }
+inline vreg vfma(vreg a, vreg b, vreg c) { return std::fma(a, b, c); }
+inline vreg vadd(vreg a, vreg b) { return a + b; }
+inline vreg vload(const float* p) { return *p; }
+inline float vsum(vreg a) { return a; }
+#endif
+
+volatile float g_sink;
+
+// kAcc independent chains acc = acc * m + c (converges to 1, no denormals):
+// enough in flight to cover FMA latency x FMA pipes on any current core.
+void fma_loop(long iters) {
+  vreg acc[kAcc];
+  for (int j = 0; j < kAcc; ++j) acc[j] = vset1(1.0f + 0.001f * float(j));
+  const vreg m = vset1(g_sink * 0.0f + 0.999999f), c = vset1(1e-6f);
+  // Fully unrolled so every accumulator stays in a register (checked in the
+  // disassembly: kAcc register-to-register FMAs per iteration, no memory operands).
+  for (long i = 0; i < iters; ++i) {
+#pragma GCC unroll 32
+    for (int j = 0; j < kAcc; ++j) acc[j] = vfma(acc[j], m, c);
+  }
+  vreg s = acc[0];
+  for (int j = 1; j < kAcc; ++j) s = vadd(s, acc[j]);
+  g_sink = vsum(s);
+}
+
+float read_pass(const float* p, std::size_t n) {
+  constexpr int U = 8;  // independent add chains
+  vreg a[U];
+  for (int j = 0; j < U; ++j) a[j] = vset1(0.0f);
+  for (std::size_t i = 0; i + U * kLanes <= n; i += U * kLanes) {
+#pragma GCC unroll 8
+    for (int j = 0; j < U; ++j) a[j] = vadd(a[j], vload(p + i + std::size_t(j) * kLanes));
+  }
+  for (int j = 1; j < U; ++j) a[0] = vadd(a[0], a[j]);
+  return vsum(a[0]);
+}
+
+}  // namespace
+
+double measure_fma_gflops(double seconds) {
+  constexpr long kIters = 1 << 20;
+  const double flops = double(kIters) * kAcc * kLanes * 2.0;
+  const int runs = std::max(3, int(seconds / (flops / 200e9)));
+  return flops / best_seconds(runs, [] { fma_loop(kIters); }) * 1e-9;
+}
+
+double measure_read_gbps(std::size_t bytes, double seconds) {
+  upe::AlignedBuffer<float> buf;
+  const std::size_t n = bytes / sizeof(float);
+  if (!buf.allocate(n)) return 0.0;
+  for (std::size_t i = 0; i < n; ++i) buf.data()[i] = float(i & 7);
+  // Small buffers: time several passes together so the clock's cost vanishes.
+  const int passes = int(std::max<std::size_t>(1, (std::size_t(8) << 20) / bytes));
+  read_pass(buf.data(), n);  // warm-up: page faults, bring into the level
+  const double per_run = double(bytes) * passes / 50e9;
+  const int runs = std::max(5, int(seconds / per_run));
+  float sink = 0.0f;
+  const double t = best_seconds(runs, [&] {
+    for (int p = 0; p < passes; ++p) {
+      sink += read_pass(buf.data(), n);
+      benchmark::ClobberMemory();  // each pass must reload the buffer
+    }
+  });
+  g_sink = sink;
+  return double(bytes) * passes / t * 1e-9;
+}
+
+// The cold cases' memory roofline: one pass over a buffer that evict_caches()
+// has just pushed out, so it pays what the weights pay there (DRAM latency,
+// prefetcher ramp-up, TLB misses, the write-back of the evicting buffer's dirty lines).
+double measure_cold_read_gbps(std::size_t bytes, int trials) {
+  upe::AlignedBuffer<float> buf;
+  const std::size_t n = bytes / sizeof(float);
+  if (!buf.allocate(n)) return 0.0;
+  for (std::size_t i = 0; i < n; ++i) buf.data()[i] = float(i & 7);
+  std::vector<double> t;
+  float sink = 0.0f;
+  for (int r = 0; r < trials; ++r) {
+    evict_caches();
+    const double t0 = thread_cpu_seconds();
+    sink += read_pass(buf.data(), n);
+    benchmark::ClobberMemory();
+    t.push_back(thread_cpu_seconds() - t0);
+  }
+  g_sink = sink;
+  std::sort(t.begin(), t.end());
+  return double(bytes) / t[t.size() / 2] * 1e-9;
+}
+
+const MachineLimits& limits() {
+  static const MachineLimits m = [] {
+    MachineLimits l;
+    l.isa = kIsa;
+    const long l2 = sysconf(_SC_LEVEL2_CACHE_SIZE);
+    l.l2_size = l2 > 0 ? std::size_t(l2) : (std::size_t(1) << 20);
+    l.fma_gflops = measure_fma_gflops(0.2);
+    l.l2_gbps = measure_read_gbps(kL2Bytes, 0.1);
+    l.l3_gbps = measure_read_gbps(kL3Bytes, 0.1);
+    l.dram_gbps = measure_read_gbps(kDramBytes, 0.3);
+    l.cold_gbps = measure_cold_read_gbps(kColdBytes, 41);
+    l.cold4_gbps = measure_cold_read_gbps(2 * kColdBytes, 41);
+    return l;
+  }();
+  return m;
+}
+
+void register_machine_benchmarks() {
+  benchmark::RegisterBenchmark("machine/fma_peak", [](benchmark::State& state) {
+    constexpr long kIters = 1 << 16;
+    for (auto _ : state) fma_loop(kIters);
+    state.counters["GFLOPs"] = benchmark::Counter(double(state.iterations()) * double(kIters) * kAcc * kLanes * 2e-9,
+                                                  benchmark::Counter::kIsRate);
+    state.SetLabel(std::string(kIsa) + ", " + std::to_string(kAcc) + " accumulators");
+  });
+  benchmark::RegisterBenchmark("machine/read_bw/cold_2MiB",
+                               [](benchmark::State& state) {
+                                 upe::AlignedBuffer<float> buf;
+                                 const std::size_t n = kColdBytes / sizeof(float);
+                                 if (!buf.allocate(n)) {
+                                   state.SkipWithError("out of memory");
+                                   return;
+                                 }
+                                 for (std::size_t i = 0; i < n; ++i) buf.data()[i] = float(i & 7);
+                                 float sink = 0.0f;
+                                 for (auto _ : state) {
+                                   evict_caches();
+                                   const double t0 = thread_cpu_seconds();
+                                   sink += read_pass(buf.data(), n);
+                                   benchmark::ClobberMemory();
+                                   state.SetIterationTime(thread_cpu_seconds() - t0);
+                                 }
+                                 g_sink = sink;
+                                 state.counters["GBps"] =
+                                     benchmark::Counter(double(state.iterations()) * double(kColdBytes) * 1e-9,
+                                                        benchmark::Counter::kIsRate);
+                                 state.SetLabel(std::string(kIsa) + ", one pass right after evict_caches()");
+                               })
+      ->UseManualTime()
+      ->Iterations(300);
+  const std::pair<const char*, std::size_t> sizes[] = {{"machine/read_bw/L2_512KiB", kL2Bytes},
+                                                       {"machine/read_bw/L3_4MiB", kL3Bytes},
+                                                       {"machine/read_bw/DRAM_64MiB", kDramBytes}};
+  for (const auto& [name, bytes] : sizes) {
+    benchmark::RegisterBenchmark(name, [bytes = bytes](benchmark::State& state) {
+      upe::AlignedBuffer<float> buf;
+      const std::size_t n = bytes / sizeof(float);
+      if (!buf.allocate(n)) {
+        state.SkipWithError("out of memory");
+        return;
+      }
+      for (std::size_t i = 0; i < n; ++i) buf.data()[i] = float(i & 7);
+      float sink = 0.0f;
+      for (auto _ : state) {
+        sink += read_pass(buf.data(), n);
+        benchmark::ClobberMemory();
+      }
+      g_sink = sink;
+      state.counters["GBps"] =
+          benchmark::Counter(double(state.iterations()) * double(bytes) * 1e-9, benchmark::Counter::kIsRate);
+      state.SetLabel(kIsa);
+    });
+  }
+}
+
+// ---- cold caches -------------------------------------------------------------
+
+void evict_caches() {
+  static const std::size_t words = [] {
+    std::size_t mb = 64;
+    if (const char* e = std::getenv("UPE_BENCH_EVICT_MB")) mb = std::max<std::size_t>(1, std::strtoul(e, nullptr, 10));
+    return (mb << 20) / sizeof(std::uint64_t);
+  }();
+  static const std::unique_ptr<std::uint64_t[]> buf(new std::uint64_t[words]());
+  // Read-modify-write with ordinary stores: every line is allocated in the
+  // caches (a memset of this size may use non-temporal stores that bypass them).
+  std::uint64_t* p = buf.get();
+  for (std::size_t i = 0; i < words; ++i) p[i] += i;
+  benchmark::DoNotOptimize(p);
+  benchmark::ClobberMemory();
+}
+
+void timed_loop(benchmark::State& state, bool cold, const std::function<void()>& f) {
+  if (!cold) {
+    for (auto _ : state) {
+      f();
+      benchmark::ClobberMemory();
+    }
+    return;
+  }
+  for (auto _ : state) {
+    evict_caches();
+    const double t0 = thread_cpu_seconds();
+    f();
+    benchmark::ClobberMemory();
+    state.SetIterationTime(thread_cpu_seconds() - t0);
+  }
+}
+
+void set_mlp_counters(benchmark::State& state, int batch, double weight_bytes, bool cold, const std::string& label) {
+  const MachineLimits& m = limits();
+  const double calls = double(state.iterations());
+  const double flops = flops_per_sample() * batch;
+  // Cold: the cold read of the buffer closest in size to the weights.
+  const char* level = "cold";
+  double bw = weight_bytes <= 1.5 * double(kColdBytes) ? m.cold_gbps : m.cold4_gbps;
+  if (!cold && weight_bytes <= 0.75 * double(m.l2_size)) {
+    level = "L2";
+    bw = m.l2_gbps;
+  } else if (!cold && weight_bytes <= double(kL3Limit)) {
+    level = "L3";
+    bw = m.l3_gbps;
+  }
+  const double t_mem = weight_bytes / (bw * 1e9);
+  const double t_fma = flops / (m.fma_gflops * 1e9);
+  const double bound = std::max(t_mem, t_fma);  // seconds per call
+  using C = benchmark::Counter;
+  state.counters["us_per_sample"] = C(calls * batch * 1e-6, C::kIsRate | C::kInvert);
+  state.counters["GFLOPs"] = C(calls * flops * 1e-9, C::kIsRate);
+  state.counters["GBps"] = C(calls * weight_bytes * 1e-9, C::kIsRate);
+  state.counters["bound_us"] = C(bound / batch * 1e6);
+  state.counters["roofline"] = C(calls * bound, C::kIsRate);
+  state.counters["x_bound"] = C(calls * bound, C::kIsRate | C::kInvert);
+  char b[96];
+  std::snprintf(b, sizeof(b), " | bound: %s (%.2f MB / %.0f GB/s, %.2f MFLOP / %.0f GFLOP/s)",
+                t_mem >= t_fma ? level : "FMA", weight_bytes * 1e-6, bw, flops * 1e-6, m.fma_gflops);
+  state.SetLabel(label + b);
+}
+
+}  // namespace bench

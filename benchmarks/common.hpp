@@ -1,0 +1,104 @@
+// Shared pieces of the benchmark binaries: the reference MLP and its inputs,
+// a double-precision reference every implementation is checked against, the
+// machine limits (FMA peak, read bandwidth) the roofline counters divide by,
+// cache eviction for the cold cases, and the counters every MLP case reports.
+#pragma once
+
+#include <benchmark/benchmark.h>
+
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "upe/mlp/storage.hpp"
+
+namespace bench {
+
+// The MLP of issue 5: 96 -> 512 -> 512 -> 512 -> 512 -> 192, ReLU between layers.
+inline constexpr int kSizes[] = {96, 512, 512, 512, 512, 192};
+inline constexpr int kLayers = 5;
+inline constexpr int kInput = kSizes[0];
+inline constexpr int kOutput = kSizes[kLayers];
+inline constexpr int kBatches[] = {1, 4, 16, 64};
+inline constexpr int kMaxBatch = 64;
+
+struct RefLayer {
+  int in = 0;
+  int out = 0;
+  bool relu = false;
+  std::vector<float> w;             // [out][in] row-major, as nn.Linear stores it
+  std::vector<float> bias;          // [out]
+  std::vector<std::uint16_t> f16;   // w rounded to binary16 (bit patterns)
+  std::vector<std::uint16_t> bf16;  // w rounded to bfloat16 (bit patterns)
+};
+
+// The one set of weights every implementation in the binary runs (seeded, so
+// every binary and every run gets the same numbers).
+const std::vector<RefLayer>& model();
+std::size_t macs_per_sample();
+double flops_per_sample();
+// batch * kInput floats in [-1, 1], sample-major; the first samples of a
+// larger batch equal a smaller batch's.
+const std::vector<float>& input(int batch);
+// batch * kOutput floats: the model in double precision on the weights as
+// `storage` rounds them (f32 for the peers).
+const std::vector<double>& reference(upe::WeightStorage storage, int batch);
+// Largest |got - ref| / max(1, |ref|); a case is accepted below kTolerance.
+inline constexpr double kTolerance = 1e-4;
+double max_error(const float* got, const std::vector<double>& ref);
+// Sets SkipWithError and returns false when `got` does not match.
+bool check_output(benchmark::State& state, const float* got, upe::WeightStorage storage, int batch);
+// upe's own f32 output (this binary's backend) for `batch` samples.
+const std::vector<float>& upe_f32_output(int batch);
+// For the peers: `got` must match both the double reference and upe's f32
+// output within kTolerance.
+bool check_peer_output(benchmark::State& state, const float* got, int batch);
+
+// Machine limits, measured once per process (best of several timed runs) with
+// the widest FMA / load this binary's ISA flags allow.
+struct MachineLimits {
+  const char* isa = "";     // "avx512", "avx2+fma", "neon", "scalar"
+  double fma_gflops = 0;    // single-core fp32 FMA peak, register-only loop
+  double l2_gbps = 0;       // read bandwidth, kL2Bytes buffer
+  double l3_gbps = 0;       // read bandwidth, kL3Bytes buffer
+  double dram_gbps = 0;     // read bandwidth, kDramBytes buffer
+  double cold_gbps = 0;     // read bandwidth, one kColdBytes pass just after evict_caches() (median)
+  double cold4_gbps = 0;    // the same for a 2 * kColdBytes buffer (the f32 weights' size)
+  std::size_t l2_size = 0;  // L2 capacity the roofline assumes (sysconf, 1 MiB if unknown)
+};
+inline constexpr std::size_t kL2Bytes = std::size_t(512) << 10;   // fits the 1 MiB L2 with room to spare
+inline constexpr std::size_t kL3Bytes = std::size_t(4) << 20;     // beyond L2, well inside one L3 slice
+inline constexpr std::size_t kDramBytes = std::size_t(64) << 20;  // beyond the (32 MiB per CCD) L3
+inline constexpr std::size_t kColdBytes = std::size_t(2) << 20;   // about the 16-bit weights' size
+inline constexpr std::size_t kL3Limit = std::size_t(16) << 20;    // weights up to this are "in L3" when hot
+const MachineLimits& limits();
+double measure_fma_gflops(double seconds);
+double measure_read_gbps(std::size_t bytes, double seconds);
+double measure_cold_read_gbps(std::size_t bytes, int trials);
+void register_machine_benchmarks();
+
+// Writes over a buffer larger than the last-level cache (64 MiB, or
+// UPE_BENCH_EVICT_MB) with ordinary read-modify-write stores.
+void evict_caches();
+
+// One implementation of the MLP: run(state, batch, cold) sets up, checks the
+// output once, runs the timed loop and sets the counters.
+struct MlpImpl {
+  std::string name;  // e.g. "upe-avx512-f16", "eigen-avx512-f32", "torch-f32"
+  std::function<void(benchmark::State&, int, bool)> run;
+};
+void add_upe_impls(std::vector<MlpImpl>& impls);
+void add_eigen_impls(std::vector<MlpImpl>& impls);
+void add_torch_impls(std::vector<MlpImpl>& impls);
+
+// The timed loop: hot runs `f` back to back; cold evicts the caches before
+// every call with the clock stopped (manual time).
+void timed_loop(benchmark::State& state, bool cold, const std::function<void()>& f);
+// The counters of an MLP case: us_per_sample, GFLOPs, GBps (weight bytes read
+// per second), bound_us (the roofline time per sample), roofline (bound /
+// measured, 1 = at the machine's limit), x_bound (measured / bound).
+void set_mlp_counters(benchmark::State& state, int batch, double weight_bytes, bool cold, const std::string& label);
+
+}  // namespace bench

@@ -1,0 +1,127 @@
+#!/usr/bin/python3
+"""Plot and tabulate upe's MLP benchmark JSON.
+
+    /usr/bin/python3 benchmarks/plot.py results/*.json --png benchmarks/mlp_latency.png --table
+
+Reads one or more --benchmark_format=json (or --benchmark_out) files from the
+upe_bench* binaries. With repetitions it uses the median aggregate, otherwise
+the single run. Benchmarks are named MLP/<impl>/batch:<n>/<hot|cold>, where
+impl is upe-<backend>-<storage>, eigen-<isa>-f32 or torch-f32.
+"""
+import argparse
+import json
+import re
+import sys
+
+NAME = re.compile(r"^MLP/([^/]+)/batch:(\d+)/(hot|cold)")
+
+
+def load(paths):
+    """{(impl, batch, cache): row} plus the machine context of each file; every
+    row also records which file (which binary's run) it came from."""
+    rows, contexts = {}, []
+    for path in paths:
+        with open(path) as f:
+            data = json.load(f)
+        contexts.append((path, data.get("context", {})))
+        have_median = any(b.get("aggregate_name") == "median" for b in data["benchmarks"])
+        for b in data["benchmarks"]:
+            if have_median and b.get("aggregate_name") != "median":
+                continue
+            if not have_median and b.get("run_type") == "aggregate":
+                continue
+            m = NAME.match(b.get("run_name", b["name"]))
+            if not m or b.get("error_occurred"):
+                continue
+            b["_file"] = path
+            rows[(m.group(1), int(m.group(2)), m.group(3))] = b
+    return rows, contexts
+
+
+def table(rows, out):
+    impls = sorted({k[0] for k in rows}, key=lambda i: (not i.startswith("upe"), i))
+    batches = sorted({k[1] for k in rows})
+    out.write("| implementation | batch | cache | µs/sample | GFLOP/s | weight GB/s | bound | x bound |"
+              " Eigen / this | LibTorch / this |\n")
+    out.write("|---|---:|---|---:|---:|---:|---|---:|---:|---:|\n")
+    for cache in ("hot", "cold"):
+        for batch in batches:
+            for impl in impls:
+                r = rows.get((impl, batch, cache))
+                if r is None:
+                    continue
+                t = r["us_per_sample"]
+                label = r.get("label", "")
+                bound = label.split("bound: ")[1].split(" ")[0] if "bound: " in label else ""
+                ratios = []
+                for peer in ("eigen", "torch"):
+                    # Only against the peer measured in the same run (same JSON file).
+                    p = None
+                    if impl.startswith("upe"):
+                        for (i, b, k), pr in rows.items():
+                            if i.startswith(peer) and b == batch and k == cache and pr["_file"] == r["_file"]:
+                                p = pr["us_per_sample"]
+                    ratios.append(f"{p / t:.2f}" if p else "")
+                out.write(f"| {impl} | {batch} | {cache} | {t:.2f} | {r['GFLOPs'] / 1e0:.0f} | {r['GBps']:.1f} |"
+                          f" {bound} | {r['x_bound']:.2f} | {ratios[0]} | {ratios[1]} |\n")
+
+
+def plot(rows, png):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 6))
+    impls = sorted({k[0] for k in rows}, key=lambda i: (not i.startswith("upe"), i))
+    colors = [plt.get_cmap("tab10")(i) for i in range(10)] + [plt.get_cmap("Dark2")(i) for i in range(8)]
+    for n, impl in enumerate(impls):
+        c = colors[n % len(colors)]
+        style = "-" if impl.startswith("upe") else "--"
+        # cold is only measured at batch 1 and 64: markers, no line between them
+        for cache, ls, mk, fill in (("hot", style, "o", c), ("cold", "none", "s", "none")):
+            pts = sorted((b, r["us_per_sample"]) for (i, b, k), r in rows.items() if i == impl and k == cache)
+            if pts:
+                ax.plot([p[0] for p in pts], [p[1] for p in pts], linestyle=ls, marker=mk, color=c, mfc=fill,
+                        ms=7 if cache == "cold" else 5, label=f"{impl} ({cache})")
+    # The roofline per sample for the f32 and 16-bit weight sizes (hot).
+    for storage, ls in (("f32", (0, (1, 3))), ("f16", (0, (5, 5)))):
+        first = rows[next(iter(rows))]["_file"]  # the first file given (the native run)
+        impl = next((i for (i, _, _), r in rows.items()
+                     if i.startswith("upe") and i.endswith(storage) and r["_file"] == first), None)
+        if impl:
+            pts = sorted((b, r["bound_us"]) for (i, b, k), r in rows.items() if i == impl and k == "hot")
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], color="grey", ls=ls, lw=1,
+                    label=f"roofline bound, {'f32' if storage == 'f32' else '16-bit'} weights (hot)")
+    ax.set_xscale("log", base=2)
+    ax.set_yscale("log")
+    ax.set_xticks([1, 4, 16, 64])
+    ax.set_xticklabels(["1", "4", "16", "64"])
+    ax.set_xlabel("batch size (samples per call)")
+    ax.set_ylabel("µs per sample (median, one core)")
+    ax.set_title("MLP 96-512-512-512-512-192 per-sample latency")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(png, dpi=120)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("json", nargs="+")
+    ap.add_argument("--png", help="write the latency plot here")
+    ap.add_argument("--table", action="store_true", help="print a markdown table of the MLP cases")
+    args = ap.parse_args()
+    rows, contexts = load(args.json)
+    if not rows:
+        sys.exit("no MLP benchmarks in " + ", ".join(args.json))
+    if args.table:
+        for path, ctx in contexts:
+            limits = {k: v for k, v in ctx.items() if k.startswith("upe_")}
+            print(f"{path}: " + ", ".join(f"{k[4:]}={v}" for k, v in sorted(limits.items())))
+        table(rows, sys.stdout)
+    if args.png:
+        plot(rows, args.png)
+
+
+if __name__ == "__main__":
+    main()
