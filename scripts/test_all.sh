@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Sets up a fresh Debian machine and runs every test upe has:
 #   gcc build (native ISA) + ctest, clang build + ctest, ASan+UBSan build + ctest,
-#   scalar reference kernels forced + ctest, AVX2 build + ctest,
+#   scalar reference kernels forced + ctest, AVX2 build + ctest, AArch64 NEON build + ctest under qemu,
 #   the three ways to consume the library, Python tests, clang-format check.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -25,6 +25,9 @@ build_and_test clang -DCMAKE_CXX_COMPILER=clang++
 build_and_test asan-ubsan -DUPE_SANITIZE=address,undefined -DCMAKE_BUILD_TYPE=Debug
 build_and_test scalar -DUPE_FORCE_SCALAR=ON
 build_and_test avx2 "-DUPE_ARCH_FLAGS=-mavx2 -mfma -mf16c"
+# AArch64 with the NEON kernels, cross-compiled and run under qemu-user
+# (tinygltf has no arm64 build here, so the glTF FK tests are skipped in this stage only).
+build_and_test aarch64-neon -DCMAKE_TOOLCHAIN_FILE=cmake/aarch64-linux-gnu.cmake -DUPE_ARCH_FLAGS= -DUPE_BUILD_EXAMPLES=OFF
 
 stage "benchmarks build"
 cmake -S . -B build-ci/bench -DCMAKE_BUILD_TYPE=Release -DUPE_BUILD_TESTS=OFF >/dev/null

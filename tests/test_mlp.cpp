@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdint>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "upe/mlp/fixed_mlp.hpp"
@@ -124,7 +125,7 @@ double max_abs_error(const RandomNet& net, const upe::Mlp& mlp, int batch, unsig
 }  // namespace
 
 TEST_CASE("mlp: every backend shape and batch tail matches the float64 reference") {
-  MESSAGE("backend: " << upe::Mlp::backend_name());
+  MESSAGE("backend: " << std::string(upe::Mlp::backend_name()));
   const std::vector<std::vector<int>> shapes = {{12, 16, 16, 5}, {7, 1}, {96, 130, 67, 192}, {33, 64, 200, 3}};
   for (upe::WeightStorage st : {upe::WeightStorage::f32, upe::WeightStorage::f16, upe::WeightStorage::bf16}) {
     for (std::size_t si = 0; si < shapes.size(); ++si) {
