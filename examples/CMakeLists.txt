@@ -1,3 +1,13 @@
 add_executable(upe_fk_mlp_demo fk_mlp_demo.cpp)
 target_link_libraries(upe_fk_mlp_demo PRIVATE upe::upe)
 upe_internal_target(upe_fk_mlp_demo)
+
+add_executable(upe_readme_usage readme_usage.cpp)
+target_link_libraries(upe_readme_usage PRIVATE upe::upe)
+upe_internal_target(upe_readme_usage)
+if(UPE_BUILD_TESTS)
+  add_test(NAME readme_usage COMMAND upe_readme_usage ${PROJECT_SOURCE_DIR}/tests/data/bvh/m21_walk.bvh
+                                     ${PROJECT_SOURCE_DIR}/tests/data/weights/mlp_f16.upew)
+  add_test(NAME fk_mlp_demo COMMAND upe_fk_mlp_demo ${PROJECT_SOURCE_DIR}/tests/data/bvh/max_131_01.bvh
+                                    ${PROJECT_SOURCE_DIR}/tests/data/weights/mlp_f32.upew)
+endif()
