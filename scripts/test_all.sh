@@ -25,6 +25,10 @@ build_and_test clang -DCMAKE_CXX_COMPILER=clang++
 build_and_test asan-ubsan -DUPE_SANITIZE=address,undefined -DCMAKE_BUILD_TYPE=Debug
 build_and_test scalar -DUPE_FORCE_SCALAR=ON
 build_and_test avx2 "-DUPE_ARCH_FLAGS=-mavx2 -mfma -mf16c"
+stage "thread sanitizer: one model shared by several threads"
+cmake -S . -B build-ci/tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DUPE_SANITIZE=thread -DUPE_BUILD_BENCHMARKS=OFF -DUPE_BUILD_EXAMPLES=OFF >/dev/null
+cmake --build build-ci/tsan -j"$jobs" --target upe_tests
+ctest --test-dir build-ci/tsan -R "threads" --output-on-failure
 # AArch64 with the NEON kernels, cross-compiled and run under qemu-user
 # (tinygltf has no arm64 build here, so the glTF FK tests are skipped in this stage only).
 build_and_test aarch64-neon -DCMAKE_TOOLCHAIN_FILE=cmake/aarch64-linux-gnu.cmake -DUPE_ARCH_FLAGS= -DUPE_BUILD_EXAMPLES=OFF

@@ -20,3 +20,13 @@ target_compile_definitions(upe_tests PRIVATE UPE_TEST_DATA_DIR="${CMAKE_CURRENT_
                                              UPE_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
 upe_internal_target(upe_tests)
 doctest_discover_tests(upe_tests)
+
+# Own binary: it replaces the global allocation functions to count them.
+add_executable(upe_alloc_tests alloc/test_no_alloc.cpp)
+target_link_libraries(upe_alloc_tests PRIVATE upe::upe doctest::doctest)
+target_compile_definitions(upe_alloc_tests PRIVATE UPE_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+upe_internal_target(upe_alloc_tests)
+# The replaced operator delete pairs with the replaced operator new (both malloc/free),
+# which GCC's heuristic cannot see.
+target_compile_options(upe_alloc_tests PRIVATE $<$<CXX_COMPILER_ID:GNU>:-Wno-mismatched-new-delete>)
+doctest_discover_tests(upe_alloc_tests)
