@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Installs what upe's build, tests, benchmarks and training need (Debian packages only).
 set -euo pipefail
-packages=(cmake g++ clang clang-format libglm-dev doctest-dev libtinygltf-dev libbenchmark-dev libeigen3-dev
+packages=(cmake g++ clang libclang-rt-14-dev clang-format libglm-dev doctest-dev libtinygltf-dev libbenchmark-dev libeigen3-dev
           g++-aarch64-linux-gnu qemu-user
           python3-numpy python3-pytest python3-torch python3-tqdm python3-matplotlib libopenblas0-pthread)
 missing=()

@@ -33,6 +33,18 @@ ctest --test-dir build-ci/tsan -R "threads" --output-on-failure
 # (tinygltf has no arm64 build here, so the glTF FK tests are skipped in this stage only).
 build_and_test aarch64-neon -DCMAKE_TOOLCHAIN_FILE=cmake/aarch64-linux-gnu.cmake -DUPE_ARCH_FLAGS= -DUPE_BUILD_EXAMPLES=OFF
 
+stage "fuzzing: libFuzzer + ASan + UBSan, ${UPE_FUZZ_SECONDS:-60} s per harness"
+cmake -S . -B build-ci/fuzz -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo -DUPE_BUILD_FUZZERS=ON \
+  -DUPE_BUILD_TESTS=OFF -DUPE_BUILD_BENCHMARKS=OFF -DUPE_BUILD_EXAMPLES=OFF >/dev/null
+cmake --build build-ci/fuzz -j"$jobs" --target fuzz_weights fuzz_bvh fuzz_asf_amc
+for harness in weights bvh asf_amc; do
+  # New inputs go to a scratch folder; the committed corpus is only read.
+  # A crash leaves crash-* in build-ci/fuzz and fails here; commit it under fuzz/corpus/$harness.
+  mkdir -p "build-ci/fuzz/found-$harness"
+  (cd build-ci/fuzz && fuzz/fuzz_$harness -max_total_time="${UPE_FUZZ_SECONDS:-60}" -print_final_stats=1 \
+    "found-$harness" "$root/fuzz/corpus/$harness" 2>&1 | grep -E "^stat::number_of_executed_units|DONE|ERROR|SUMMARY")
+done
+
 stage "benchmarks build"
 cmake -S . -B build-ci/bench -DCMAKE_BUILD_TYPE=Release -DUPE_BUILD_TESTS=OFF >/dev/null
 cmake --build build-ci/bench -j"$jobs" --target upe_bench

@@ -11,7 +11,7 @@ if(NOT TinyGLTF_FOUND)
   message(STATUS "tinygltf not found: the FK-against-glTF tests are not built")
   list(FILTER upe_test_sources EXCLUDE REGEX "test_fk_gltf\\.cpp$")
 endif()
-add_executable(upe_tests doctest_main.cpp ${upe_test_sources})
+add_executable(upe_tests doctest_main.cpp allocation_counter.cpp ${upe_test_sources})
 target_link_libraries(upe_tests PRIVATE upe::upe doctest::doctest)
 if(TinyGLTF_FOUND)
   target_link_libraries(upe_tests PRIVATE TinyGLTF::TinyGLTF)
@@ -21,12 +21,3 @@ target_compile_definitions(upe_tests PRIVATE UPE_TEST_DATA_DIR="${CMAKE_CURRENT_
 upe_internal_target(upe_tests)
 doctest_discover_tests(upe_tests)
 
-# Own binary: it replaces the global allocation functions to count them.
-add_executable(upe_alloc_tests alloc/test_no_alloc.cpp)
-target_link_libraries(upe_alloc_tests PRIVATE upe::upe doctest::doctest)
-target_compile_definitions(upe_alloc_tests PRIVATE UPE_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
-upe_internal_target(upe_alloc_tests)
-# The replaced operator delete pairs with the replaced operator new (both malloc/free),
-# which GCC's heuristic cannot see.
-target_compile_options(upe_alloc_tests PRIVATE $<$<CXX_COMPILER_ID:GNU>:-Wno-mismatched-new-delete>)
-doctest_discover_tests(upe_alloc_tests)

@@ -11,13 +11,10 @@
 #include <string>
 #include <vector>
 
+#include "allocation_counter.hpp"
 #include "upe/fk.hpp"
 #include "upe/ik/ik_refiner.hpp"
 #include "upe/io/bvh.hpp"
-
-namespace upe_test {
-long allocation_count();  // tests/test_ik_alloc.cpp
-}
 
 namespace {
 

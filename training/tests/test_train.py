@@ -48,9 +48,4 @@ def test_export_round_trip(tmp_path):
     with torch.no_grad():
         a, b = m(x)[0], back(x)[0]
     assert torch.equal(a, b)
-    t = models.Topology(21, width=32, ik_width=32)
-    sk = {"names": [f"j{i}" for i in range(21)], "parents": np.arange(-1, 20, dtype=np.int32),
-          "offsets": np.zeros((21, 3), np.float32), "rotations": np.tile(np.float32([1, 0, 0, 0]), (21, 1))}
-    export.export_topology(t, str(tmp_path / "t.upew"), "m21", cid, sk, dtype="f16")
-    g = export.upe_weights.read(str(tmp_path / "t.upew"))
-    assert len(export.upe_weights.mlp_layers(g, "ik")) == 5 and g.core_id == cid
+    assert set(f.norms) >= {"encoder.input_mean", "pose_decoder.output_std", "offset_proj.input_mean"}

@@ -162,8 +162,13 @@ CONVENTIONS = {
     "fair": dict(root="Hips", neck="Neck", head="Head", side=dict(
         hip="LeftUpLeg", knee="LeftLeg", ankle="LeftFoot", foot="LeftToeBase", clavicle="LeftShoulder",
         shoulder="LeftArm", elbow="LeftForeArm", wrist="LeftHand", hand_tip="LeftHandEnd", thumb="LeftHandThumb1")),
+    # ASF/AMC (CMU Acclaim) as upe_train.asf / include/upe/io/asf_amc.hpp lay it out:
+    # a joint at the start of each bone, so lfemur = hip, ltibia = knee, ...
+    "asf": dict(root="root", neck="upperneck", head="head", side=dict(
+        hip="lfemur", knee="ltibia", ankle="lfoot", foot="ltoes", clavicle="lclavicle", shoulder="lhumerus",
+        elbow="lradius", wrist="lwrist", hand_tip="lfingers", thumb="lthumb_end")),
 }
-SOURCE_JOINT_COUNTS = {"cmu_mb": 31, "cmu_max": 31, "daz": 43, "m21": 21, "fair": 27}  # without end sites
+SOURCE_JOINT_COUNTS = {"cmu_mb": 31, "cmu_max": 31, "daz": 43, "m21": 21, "fair": 27, "asf": 31}  # without end sites
 
 SPINE_FRACTIONS = None  # filled below from the SMPL table
 
@@ -192,6 +197,8 @@ def identify(names: List[str]) -> str:
         return "cmu_mb"
     if "LeftUpLeg" in s and "Neck1" in s and "LHipJoint" not in s:
         return "m21"
+    if "lfemur" in s and "lhumerus" in s and "root" in s:
+        return "asf"
     raise ValueError(f"unknown skeleton convention ({len(names)} joints: {names[:6]}...)")
 
 

@@ -66,29 +66,61 @@ class MLP(nn.Module):
 
 
 class Core(nn.Module):
+    """Works in metres: ``encode`` standardises the pose with the buffers pose_mean /
+    pose_std, ``decode`` de-standardises; offsets likewise with offset_mean /
+    offset_std (MODULE_CONTRACT.md section 2). Stats default to identity until
+    ``set_stats`` is called (train_core does it from the training data)."""
+
     def __init__(self, width: int = 768, z: int = Z, shape: int = SHAPE, proj: int = PROJ):
         super().__init__()
-        self.z, self.shape = z, shape
+        self.z, self.shape, self.proj = z, shape, proj
         self.encoder = MLP([POSE, width, width, width, z + shape])
         self.offset_decoder = MLP([shape, 256, 256, POSE])
         self.offset_proj = MLP([POSE, 256, proj])
         self.pose_decoder = MLP([z + proj, width, width, POSE])
+        for n in ("pose", "offset"):
+            self.register_buffer(n + "_mean", torch.zeros(POSE))
+            self.register_buffer(n + "_std", torch.ones(POSE))
+
+    def set_stats(self, pose_mean, pose_std, offset_mean, offset_std):
+        for n, v in (("pose_mean", pose_mean), ("pose_std", pose_std), ("offset_mean", offset_mean),
+                     ("offset_std", offset_std)):
+            getattr(self, n).copy_(torch.as_tensor(np.asarray(v, np.float32).reshape(-1)))
 
     def encode(self, pose):
-        h = self.encoder(pose.flatten(1))
+        h = self.encoder((pose.flatten(1) - self.pose_mean) / self.pose_std)
         return h[:, : self.z], h[:, self.z :]
 
+    def decode_offsets(self, zo):
+        return (self.offset_decoder(zo) * self.offset_std + self.offset_mean).view(-1, anchor.J, 3)
+
+    def project(self, offsets):
+        return self.offset_proj((offsets.flatten(1) - self.offset_mean) / self.offset_std)
+
     def decode(self, z, offsets):
-        return self.pose_decoder(torch.cat([z, self.offset_proj(offsets.flatten(1))], 1)).view(-1, anchor.J, 3)
+        y = self.pose_decoder(torch.cat([z, self.project(offsets)], 1))
+        return (y * self.pose_std + self.pose_mean).view(-1, anchor.J, 3)
 
     def forward(self, pose):
         z, zo = self.encode(pose)
-        off = self.offset_decoder(zo).view(-1, anchor.J, 3)
+        off = self.decode_offsets(zo)
         return self.decode(z, off), off, z, zo
 
     def nets(self) -> Dict[str, MLP]:
         return {"encoder": self.encoder, "offset_decoder": self.offset_decoder, "offset_proj": self.offset_proj,
                 "pose_decoder": self.pose_decoder}
+
+    def norms(self) -> Dict[str, np.ndarray]:
+        """NORM vectors in the contract's per-network naming."""
+        pm, ps = self.pose_mean.cpu().numpy(), self.pose_std.cpu().numpy()
+        om, os_ = self.offset_mean.cpu().numpy(), self.offset_std.cpu().numpy()
+        return {"encoder.input_mean": pm, "encoder.input_std": ps, "pose_decoder.output_mean": pm,
+                "pose_decoder.output_std": ps, "offset_decoder.output_mean": om, "offset_decoder.output_std": os_,
+                "offset_proj.input_mean": om, "offset_proj.input_std": os_}
+
+
+def floor_std(s, floor: float = 1e-3):
+    return np.maximum(np.asarray(s, np.float64), floor).astype(np.float32)
 
 
 class Topology(nn.Module):

@@ -9,6 +9,7 @@ Seeded and deterministic on CPU (one thread, deterministic algorithms).
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 from typing import List, Optional
@@ -30,6 +31,9 @@ class CoreConfig:
     device: str = "cpu"
     width: int = 768
     log_every: int = 50
+    seconds: float = 0.0  # > 0: wall-clock budget; cosine lr over elapsed time, stop at the budget
+    checkpoint: str = ""  # saved every checkpoint_every steps and at the end
+    checkpoint_every: int = 1000
 
 
 @dataclass
@@ -37,6 +41,7 @@ class History:
     loss: List[float] = field(default_factory=list)
     rec: List[float] = field(default_factory=list)
     seconds: float = 0.0
+    steps: int = 0
 
 
 def seed_everything(seed: int) -> torch.Generator:
@@ -58,24 +63,54 @@ def core_losses(model: models.Core, pose, off, gen):
     return l_rec, l_o, l_aug
 
 
+def core_stats(poses: np.ndarray, offsets: np.ndarray, gen: torch.Generator):
+    """(pose_mean, pose_std, offset_mean, offset_std) [156] each; offset stats over
+    augmented offsets (what d_p sees in L_aug); stds floored at 1 mm."""
+    P = poses.reshape(len(poses), -1)
+    idx = torch.randint(0, len(offsets), (min(len(offsets), 8192),), generator=gen)
+    O = torch.from_numpy(np.ascontiguousarray(offsets[idx.numpy()]))
+    O = torch.cat([O, models.augment_offsets(O, gen)]).reshape(len(O) * 2, -1).numpy()
+    return P.mean(0), models.floor_std(P.std(0)), O.mean(0), models.floor_std(O.std(0))
+
+
+def save_core(model: models.Core, path: str, extra: Optional[dict] = None):
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    torch.save({"state": model.state_dict(), "width": model.encoder.layers[0].out_features, **(extra or {})},
+               path + ".tmp")
+    os.replace(path + ".tmp", path)
+
+
 def train_core(poses: np.ndarray, offsets: np.ndarray, cfg: CoreConfig, progress: bool = True,
                model: Optional[models.Core] = None):
     """Trains (or continues) a Core on poses/offsets [N, 52, 3]; returns (model, History)."""
     gen = seed_everything(cfg.seed)
-    model = model or models.Core(width=cfg.width)
+    if model is None:
+        model = models.Core(width=cfg.width)
+        model.set_stats(*core_stats(poses, offsets, gen))
     model.to(cfg.device)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(cfg.steps, 1), eta_min=cfg.lr * 0.05)
     P = torch.from_numpy(poses)
     O = torch.from_numpy(offsets)
     hist = History()
     t0 = time.time()
-    it = range(cfg.steps)
+    steps = cfg.steps
+    sched = None
+    bar = None
     if progress:
         from tqdm import tqdm
 
-        it = tqdm(it, desc="core", dynamic_ncols=True)
-    for step in it:
+        bar = tqdm(total=steps, desc="core", dynamic_ncols=True)
+    step = 0
+    timed = cfg.seconds > 0
+    if not timed:
+        sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(steps, 1), eta_min=cfg.lr * 0.05)
+    elif bar is not None:
+        bar.total = None
+    while (time.time() - t0 < cfg.seconds) if timed else (step < steps):
+        if timed:
+            frac = min(1.0, (time.time() - t0) / cfg.seconds)
+            for gr in opt.param_groups:
+                gr["lr"] = cfg.lr * (0.05 + 0.95 * 0.5 * (1 + np.cos(np.pi * frac)))
         idx = torch.randint(0, P.shape[0], (min(cfg.batch, P.shape[0]),), generator=gen)
         pose, off = P[idx].to(cfg.device), O[idx].to(cfg.device)
         l_rec, l_o, l_aug = core_losses(model, pose, off, gen)
@@ -83,12 +118,23 @@ def train_core(poses: np.ndarray, offsets: np.ndarray, cfg: CoreConfig, progress
         opt.zero_grad()
         loss.backward()
         opt.step()
-        sched.step()
+        if sched is not None:
+            sched.step()
         hist.loss.append(float(loss))
         hist.rec.append(float(l_rec))
-        if progress and step % cfg.log_every == 0:
-            it.set_postfix(loss=f"{float(loss):.2e}", rec_cm=f"{float(l_rec) ** 0.5 * 100:.2f}")
+        step += 1
+        if bar is not None:
+            bar.update(1)
+            if step % cfg.log_every == 0:
+                bar.set_postfix(loss=f"{float(loss):.2e}", rec_cm=f"{float(l_rec) ** 0.5 * 100:.2f}")
+        if cfg.checkpoint and step % cfg.checkpoint_every == 0:
+            save_core(model, cfg.checkpoint, {"step": step})
+    if bar is not None:
+        bar.close()
+    if cfg.checkpoint:
+        save_core(model, cfg.checkpoint, {"step": step})
     hist.seconds = time.time() - t0
+    hist.steps = step
     return model, hist
 
 

@@ -1,11 +1,13 @@
 // A counting replacement of the global allocation functions, so that tests can
 // assert that per-frame calls (IK, retargeting) never allocate. It forwards to
 // malloc / aligned_alloc and counts calls; nothing else changes for the rest of
-// the test binary. Declared where used as `long upe_test::allocation_count();`.
+// the test binary.
 #include <atomic>
 #include <cstddef>
 #include <cstdlib>
 #include <new>
+
+#include "allocation_counter.hpp"
 
 namespace upe_test {
 namespace {

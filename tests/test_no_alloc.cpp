@@ -1,51 +1,15 @@
-// Proves the per-frame path never touches the heap: this binary replaces the
-// global allocation functions with counting ones and runs FK and the MLP
-// (dynamic and fixed-size) between two readings of the counter.
-#define DOCTEST_CONFIG_IMPLEMENT_WITH_MAIN
+// Proves the FK and MLP per-frame paths never touch the heap: the counting
+// allocator (allocation_counter.cpp) is read before and after running FK and
+// the MLP (dynamic and fixed-size), including calls that fail.
 #include <doctest/doctest.h>
 
-#include <atomic>
-#include <cstdlib>
-#include <new>
 #include <string>
 #include <vector>
 
+#include "allocation_counter.hpp"
 #include "upe/fk.hpp"
 #include "upe/mlp/load_mlp.hpp"
 #include "upe/weights/read_file.hpp"
-
-namespace {
-std::atomic<long> g_allocations{0};
-}  // namespace
-
-void* operator new(std::size_t n) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t n) { return ::operator new(n); }
-void* operator new(std::size_t n, const std::nothrow_t&) noexcept {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
-  return std::malloc(n == 0 ? 1 : n);
-}
-void* operator new(std::size_t n, std::align_val_t a) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
-  const std::size_t al = static_cast<std::size_t>(a);
-  if (void* p = std::aligned_alloc(al, (n + al - 1) / al * al)) return p;
-  throw std::bad_alloc();
-}
-void* operator new(std::size_t n, std::align_val_t a, const std::nothrow_t&) noexcept {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
-  const std::size_t al = static_cast<std::size_t>(a);
-  return std::aligned_alloc(al, (n + al - 1) / al * al);
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
-void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
-void operator delete(void* p, std::align_val_t, const std::nothrow_t&) noexcept { std::free(p); }
 
 TEST_CASE("no allocation: FK, MLP and fixed MLP run() never touch the heap") {
   std::vector<std::uint8_t> bytes;
@@ -75,7 +39,7 @@ TEST_CASE("no allocation: FK, MLP and fixed MLP run() never touch the heap") {
   fk.world_positions = world;
   fk.world_rotations = world_q;
 
-  const long before = g_allocations.load();
+  const long before = upe_test::allocation_count();
   bool ok = true;
   for (int i = 0; i < 10; ++i) {
     ok = ok && fk.run().is_ok();
@@ -88,11 +52,11 @@ TEST_CASE("no allocation: FK, MLP and fixed MLP run() never touch the heap") {
     upe::quat_to_6d(local[3], r6);
     ok = ok && upe::is_finite(upe::quat_from_6d(r6));
   }
-  const long after = g_allocations.load();
+  const long after = upe_test::allocation_count();
   CHECK(ok);
   CHECK(after == before);
   // The counter itself works: loading does allocate.
   upe::Mlp again;
   REQUIRE(upe::load_mlp(file, "mlp", again).is_ok());
-  CHECK(g_allocations.load() > after);
+  CHECK(upe_test::allocation_count() > after);
 }

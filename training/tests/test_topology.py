@@ -1,0 +1,129 @@
+"""Topology modules: data, FK identity, tiny training, export + golden round trip."""
+import os
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import DATA
+from upe_train import anchor, dataset, export, models, topology, train
+from upe_train.rotations import matrix_from_6d_torch
+
+M21 = os.path.join(DATA, "cmu_mocap/m21_reduced_60fps")
+FAIR = os.path.join(DATA, "fair_animated_drawings/fair1")
+
+
+@pytest.fixture(scope="module")
+def fair():
+    return topology.load_dirs([FAIR], progress=False)
+
+
+def test_load_and_fk_reproduces_normalised_joints(fair):
+    d = fair
+    assert d.convention == "fair" and d.names[d.lhip] == "LeftUpLeg" and d.names[d.rhip] == "RightUpLeg"
+    assert d.joints == anchor.SOURCE_JOINT_COUNTS["fair"] + sum(n.endswith("_end") for n in d.names)
+    assert {c.split for c in d.clips} >= {"train", "test"}
+    Q, A, R, O = d.arrays("train")
+    pos = topology.fk_torch(torch.from_numpy(R[:64]), torch.from_numpy(O[:64]), d.parents)
+    assert float((pos - torch.from_numpy(Q[:64])).abs().max()) < 1e-4
+    # hips on the x axis, facing +Z: the left hip has x > 0 and z == 0 relative to the right one
+    a = Q[:, d.lhip] - Q[:, d.rhip]
+    assert np.all(a[:, 0] > 0) and np.abs(a[:, 2]).max() < 1e-5
+    assert np.abs(Q[:, 0]).max() < 1e-6 and np.abs(A[:, 0]).max() < 1e-6
+
+
+def test_minutes_caps_training_data():
+    d = topology.load_dirs([M21], progress=False, minutes=0.5)
+    assert d.arrays("train")[0].shape[0] == 900
+    assert d.arrays("test")[0].shape[0] > 0
+
+
+def test_tiny_topology_training_export_and_golden(fair, tmp_path):
+    torch.manual_seed(0)
+    core = models.Core(width=48)
+    P = fair.arrays("train")[1][:512]
+    core.set_stats(*train.core_stats(P, np.broadcast_to(fair.anchor_offsets, P.shape).astype(np.float32),
+                                     torch.Generator().manual_seed(0)))
+    cfg = topology.TopoConfig(steps=25, width=32, ik_width=32, batch=64, seed=1)
+    m, h = topology.train_topology(fair, core, cfg, progress=False)
+    m2, h2 = topology.train_topology(fair, core, cfg, progress=False)
+    assert h["loss"] == h2["loss"] and h["loss"][-1] < h["loss"][0]
+    r = topology.eval_topology(m, fair, core)
+    assert set(r["ik"]) == {"mpjpe_cm", "acc10", "acc5", "acc1", "frames"} and r["ik"]["frames"] > 0
+    # parts trainable alone: ik only leaves f and g untouched
+    f0 = m.f.layers[0].weight.clone()
+    topology.train_topology(fair, core, topology.TopoConfig(steps=3, parts="ik", batch=16), model=m, progress=False)
+    assert torch.equal(f0, m.f.layers[0].weight)
+    cp, mp, gp = (str(tmp_path / n) for n in ("core.upew", "fair.upew", "fair_golden.upew"))
+    cid = export.export_core(core, cp)
+    export.export_topology(m, fair, mp, cid, dtype="bf16")
+    back, meta, wf = export.load_topology_file(mp)
+    assert wf.core_id == cid and wf.module_kind == "topology" and wf.skeleton["names"] == fair.names
+    assert wf.values["topology.end_sites"] == "included" and len(export.upe_weights.mlp_layers(wf, "ik")) == 5
+    world = fair.clips[0].world[10:14].astype(np.float64)
+    t = export.write_golden(cp, mp, world, gp)
+    g = export.upe_weights.read(gp)
+    assert g.module_kind == "golden" and g.core_id == cid
+    Js = fair.joints
+    assert g.tensors["golden.r6"].shape == (4, Js * 6) and g.tensors["golden.z"].shape == (4, 256)
+    # re-run the stages from the files with numpy-free torch code paths
+    q = torch.from_numpy(g.tensors["golden.joints"]).view(4, Js, 3)
+    with torch.no_grad():
+        A = back.to_anchor(q)
+        assert torch.allclose(A.reshape(4, -1), torch.from_numpy(g.tensors["golden.anchor"]), atol=1e-5)
+        O = torch.from_numpy(g.tensors["golden.ik_offsets"]).view(1, Js, 3).expand(4, -1, -1)
+        fk = topology.fk_torch(matrix_from_6d_torch(back.ik6(torch.from_numpy(g.tensors["golden.g"]).view(4, Js, 3), O)),
+                               O, meta.parents)
+    assert torch.allclose(fk.reshape(4, -1), torch.from_numpy(g.tensors["golden.fk"]), atol=1e-5)
+
+
+def test_preset_pseudo_hip_and_tiny_training(fair, tmp_path):
+    from upe_train import presets
+
+    A = fair.arrays("train")[1][:256]
+    O = np.broadcast_to(fair.anchor_offsets, A.shape).astype(np.float32).copy()
+    x = presets.pseudo_hip(torch.from_numpy(A), list(anchor.NAMES))
+    sw = np.linalg.norm(A[:, 16] - A[:, 17], axis=-1)
+    hw = (x[:, 1] - x[:, 2]).norm(dim=-1).numpy()
+    assert np.allclose(hw, sw, atol=1e-5) and float(x[:, 0].abs().max()) < 1e-6
+    assert float(x[:, 1, 2].abs().max()) < 1e-5 and float(x[:, 1, 0].min()) > 0  # facing kept canonical
+    core = models.Core(width=32)
+    m, h = presets.train_preset("thumb_index", A, O, core, steps=20, width=32, progress=False)
+    assert len(m.names) == 34 and h["loss"][-1] < h["loss"][0]
+    export.export_preset(m, str(tmp_path / "p.upew"), 7, dtype="bf16")
+    f = export.upe_weights.read(str(tmp_path / "p.upew"))
+    assert f.module_kind == "preset" and f.skeleton["names"][22] == "left_index1" and f.core_id == 7
+
+
+def test_asf_amc_matches_bvh_of_the_same_take():
+    from upe_train import asf, bvh
+
+    a = asf.load(os.path.join(DATA, "cmu_mocap/asf_amc/01.asf"), os.path.join(DATA, "cmu_mocap/asf_amc/01_01.amc"),
+                 fps=None)
+    b = bvh.load(os.path.join(DATA, "cmu_mocap/mb_friendly_2010/01_01.bvh"), fps=None)
+    assert anchor.identify(a.skeleton.names) == "asf" and a.skeleton.names[6] == "ltoes_end"
+    n = min(a.frame_count, b.frame_count)
+    pa, _ = bvh.fk(a)
+    pb, _ = bvh.fk(b)
+    for x, y in (("root", "Hips"), ("lfemur", "LeftUpLeg"), ("rfoot", "RightFoot"), ("ltoes", "LeftToeBase")):
+        assert np.abs(pa[:n, a.skeleton.names.index(x)] - pb[:n, b.skeleton.names.index(y)]).max() < 1e-4
+    for x, y in (("thorax", "Spine1"), ("lhumerus", "LeftArm"), ("rwrist", "RightHand")):
+        assert np.abs(a.rotations[:n, a.skeleton.names.index(x)] - b.rotations[:n, b.skeleton.names.index(y)]).max() < 1e-4
+
+
+def test_contract_reference_reproduces_golden(fair, tmp_path):
+    """The numpy reference of MODULE_CONTRACT.md (no torch models) matches the golden file."""
+    from upe_train import contract_ref
+
+    torch.manual_seed(0)
+    core = models.Core(width=40)
+    P = fair.arrays("train")[1][:512]
+    core.set_stats(*train.core_stats(P, np.broadcast_to(fair.anchor_offsets, P.shape).astype(np.float32),
+                                     torch.Generator().manual_seed(0)))
+    m, _ = topology.train_topology(fair, core, topology.TopoConfig(steps=3, width=24, ik_width=24, batch=32),
+                                   progress=False)
+    cp, mp, gp = (str(tmp_path / n) for n in ("c.upew", "m.upew", "g.upew"))
+    cid = export.export_core(core, cp, dtype="bf16")
+    export.export_topology(m, fair, mp, cid, dtype="bf16")
+    export.write_golden(cp, mp, fair.clips[-1].world[:4].astype(np.float64), gp)
+    assert contract_ref.check(cp, mp, gp) < 1e-4

@@ -1,0 +1,482 @@
+"""Per-skeleton modules: f (skeleton joints -> anchor), g (anchor -> skeleton joints)
+and r = ``ik`` (neural IK: normalised joints + the skeleton's offsets -> 6D local
+rotations), trained against a frozen core. Layouts, normalisation and the meaning
+of every input/output: training/MODULE_CONTRACT.md section 3.
+
+Data (``load_dirs``): every BVH take (or AMC take with its subject's ASF) under the
+given directories (one skeleton convention), read with upe_train.bvh / upe_train.asf, mapped to the anchor (upe_train.mapping),
+both normalised in one frame: origin at the source root, facing from the source
+hips (= the anchor's pelvis and hips, exactly). Takes listed in
+training/split_manifest.json keep their split; other takes are split by file
+(sha1 of the file name: first -> test, second -> val when >= 6 files).
+The IK ground truth is the file's own local rotations, the root's rotated into the
+facing frame (R_0' = R_y(-theta) R_0), End Sites identity; FK of those with the
+root at the origin reproduces the normalised joints exactly.
+
+Loss (positions in centimetres, mean squared over joints and coordinates):
+  L = lambda_anchor (L_to + L_from) + lambda_ik L_ik + lambda_ae L_ae
+  L_to   = |f(Q) - A|^2                 A: anchor pose of the frame
+  L_from = |g(A) - Q|^2
+  L_ik   = |FK(r(Q', o'), o') - Q'|^2 + lambda_rot |r6 - r6_gt|^2
+           (o' = offsets with bone-length variation: global x[0.85, 1.15] and
+            per-bone x[0.9, 1.1]; Q' = FK(R_gt, o'), the same motion re-proportioned)
+  L_ae   = |g(core(f(Q))) - Q|^2        core = d_p(z, d_o(z_o)) of the frozen core
+           (on every ``ae_every``-th step: the core pass costs more than f, g and r together)
+Each part is trainable alone (``parts``), so a new skeleton never touches the core
+and f/g can be retrained without r and vice versa.
+"""
+
+from __future__ import annotations
+
+import glob
+import hashlib
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional, Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+from . import anchor, bvh, conventions, dataset, mapping, models, normalise
+from .rotations import matrix_from_6d_torch, matrix_to_6d, yaw_rotation
+
+MANIFEST = os.path.join(os.path.dirname(__file__), "..", "split_manifest.json")
+
+
+# --------------------------------------------------------------------------- data
+
+
+@dataclass
+class TopoClip:
+    path: str
+    split: str
+    Q: np.ndarray  # [F, Js, 3] normalised skeleton joints (metres)
+    A: np.ndarray  # [F, 52, 3] normalised anchor
+    R: np.ndarray  # [F, Js, 3, 3] local rotations, root in the facing frame
+    offsets: np.ndarray  # [Js, 3] rest offsets, joint 0 zeroed
+    anchor_offsets: np.ndarray  # [52, 3]
+    track: np.ndarray  # [F, 4]
+    start: np.ndarray  # [3]
+    world: np.ndarray  # [F, Js, 3] world joints (for golden files)
+    skel_offsets: np.ndarray  # [Js, 3] the file's rest offsets (metres, root's kept)
+
+
+@dataclass
+class TopoData:
+    convention: str
+    names: List[str]
+    parents: List[int]
+    skel_offsets: np.ndarray  # [Js, 3] SKEL rest offsets (root's as in the file)
+    anchor_offsets: np.ndarray  # [52, 3] of the SKEL clip
+    root: int
+    lhip: int
+    rhip: int
+    root_height: float
+    clips: List[TopoClip] = field(default_factory=list)
+
+    @property
+    def joints(self) -> int:
+        return len(self.names)
+
+    def arrays(self, split: str):
+        cl = [c for c in self.clips if c.split == split]
+        if not cl:
+            Js = self.joints
+            return (np.zeros((0, Js, 3), np.float32), np.zeros((0, 52, 3), np.float32),
+                    np.zeros((0, Js, 3, 3), np.float32), np.zeros((0, Js, 3), np.float32))
+        Q = np.concatenate([c.Q for c in cl]).astype(np.float32)
+        A = np.concatenate([c.A for c in cl]).astype(np.float32)
+        R = np.concatenate([c.R for c in cl]).astype(np.float32)
+        O = np.concatenate([np.broadcast_to(c.offsets, c.Q.shape) for c in cl]).astype(np.float32)
+        return Q, A, R, O
+
+    def skeleton(self) -> dict:
+        """The SKEL section (weights format): the skeleton as the C++ BVH reader gives it."""
+        return {"names": list(self.names), "parents": np.array(self.parents, np.int32),
+                "offsets": self.skel_offsets.astype(np.float32),
+                "rotations": np.tile(np.array([1, 0, 0, 0], np.float32), (self.joints, 1))}
+
+
+def _manifest_splits() -> Dict[str, str]:
+    try:
+        with open(MANIFEST) as fh:
+            m = json.load(fh)
+    except OSError:
+        return {}
+    return {f: s for s, v in m["splits"].items() for f in v["files"]}
+
+
+def _takes(dirs: Sequence[str], root: str):
+    """(path, Take or None) for every BVH under dirs; known takes use dataset.SUBSETS."""
+    known = {os.path.realpath(os.path.join(root, t.path)): t for t in dataset.list_takes(root)}
+    out = []
+    for d in dirs:
+        for p in sorted(glob.glob(os.path.join(d, "**", "*.bvh"), recursive=True)):
+            p = os.path.realpath(p)
+            kp = p if p in known else None
+            if kp is None and os.path.basename(os.path.dirname(p)) in ("daz_friendly_acrnn",) and \
+                    os.path.basename(p) == "standard.bvh":
+                continue  # the acRNN skeleton template, not a take
+            if kp is None and "scaled_" in os.path.basename(p):
+                continue  # max_friendly duplicates (dataset.SUBSETS)
+            if kp is None and os.path.basename(p) == "t_rest_template.bvh":
+                continue
+            out.append((p, known.get(kp) if kp else None))
+        for p in sorted(glob.glob(os.path.join(d, "**", "*.amc"), recursive=True)):
+            out.append((os.path.realpath(p), None))
+    return out
+
+
+def asf_for(amc: str) -> str:
+    """The ASF of an AMC: <subject>.asf or <subject>-*.asf next to it (CMU naming)."""
+    d, n = os.path.split(amc)
+    subj = n.split("_")[0]
+    c = [p for p in sorted(glob.glob(os.path.join(d, "*.asf")))
+         if os.path.basename(p) == subj + ".asf" or os.path.basename(p).startswith(subj + "-")]
+    if not c:
+        raise ValueError(f"no ASF for {amc}")
+    return c[0]
+
+
+def _file_splits(paths: List[str]) -> Dict[str, str]:
+    keys = sorted(paths, key=lambda p: hashlib.sha1(os.path.basename(p).encode()).hexdigest())
+    out = {p: "train" for p in paths}
+    if len(keys) >= 2:
+        out[keys[0]] = "test"
+    if len(keys) >= 6:
+        out[keys[1]] = "val"
+    return out
+
+
+def clip_from_motion(m: bvh.Motion, seed: int, path: str = "", split: str = "train") -> TopoClip:
+    sk = m.skeleton
+    conv = anchor.identify(sk.names)
+    c = mapping.to_anchor(m, seed)
+    root = 0
+    lh = anchor.source_joint(sk.names, conv, "left", "hip")
+    rh = anchor.source_joint(sk.names, conv, "right", "hip")
+    theta = normalise.facing_yaw(c.source_positions, lh, rh)
+    Q = normalise.apply_frame(c.source_positions, theta, c.source_positions[:, root])
+    A = normalise.apply_frame(c.positions, theta, c.source_positions[:, root])
+    _, track, start = normalise.normalise(c.source_positions, root, lh, rh)
+    R = m.rotations.copy()
+    R[:, 0] = yaw_rotation(-theta) @ R[:, 0]
+    R[:, sk.is_end_site] = np.eye(3)
+    off = sk.offsets.copy()
+    off[0] = 0
+    return TopoClip(path, split, Q.astype(np.float32), A.astype(np.float32), R.astype(np.float32),
+                    off.astype(np.float32), c.offsets.astype(np.float32), track.astype(np.float32),
+                    start, c.source_positions.astype(np.float32), sk.offsets.copy())
+
+
+def load_dirs(dirs: Sequence[str], root: str = dataset.DATA_ROOT, minutes: Optional[float] = None,
+              progress: bool = True, fps: float = dataset.FPS) -> TopoData:
+    """All takes of one skeleton convention under ``dirs``; ``minutes`` caps the
+    training split (takes in file order, the last one cut)."""
+    takes = _takes(dirs, root)
+    if not takes:
+        raise ValueError(f"no .bvh files under {list(dirs)}")
+    msplit = _manifest_splits()
+    fsplit = _file_splits([p for p, t in takes if t is None])
+    data: Optional[TopoData] = None
+    it = takes
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(takes, desc="takes", leave=False)
+    for p, t in it:
+        if t is not None:
+            m = dataset.load_take(t, root)
+            split = msplit.get(t.path, "train")
+            seed = mapping.seed_of(t.group + "/" + t.name)
+        elif p.endswith(".amc"):
+            from . import asf
+
+            m = asf.load(asf_for(p), p, fps=fps)
+            split = fsplit[p]
+            seed = mapping.seed_of(os.path.basename(p))
+        else:
+            m = bvh.load(p, fps=fps)
+            split = fsplit[p]
+            seed = mapping.seed_of(os.path.basename(p))
+        clip = clip_from_motion(m, seed, p, split)
+        sk = m.skeleton
+        if data is None:
+            conv = anchor.identify(sk.names)
+            rest = conventions.rest_positions(sk.parents, sk.offsets)
+            data = TopoData(conv, list(sk.names), list(sk.parents), sk.offsets.copy(), clip.anchor_offsets,
+                            0, anchor.source_joint(sk.names, conv, "left", "hip"),
+                            anchor.source_joint(sk.names, conv, "right", "hip"),
+                            float(rest[0, 1] - rest[:, 1].min()))
+        elif sk.names != data.names or list(sk.parents) != data.parents:
+            raise ValueError(f"{p}: a different skeleton than {data.clips[0].path} (one convention per module)")
+        data.clips.append(clip)
+    # The SKEL / anchor_offsets come from the first training take.
+    first = next((c for c in data.clips if c.split == "train"), data.clips[0])
+    data.anchor_offsets = first.anchor_offsets
+    data.skel_offsets = first.skel_offsets
+    rest = conventions.rest_positions(data.parents, data.skel_offsets)
+    data.root_height = float(rest[0, 1] - rest[:, 1].min())
+    if minutes is not None:
+        budget = int(round(minutes * 60 * fps))
+        for c in data.clips:
+            if c.split != "train":
+                continue
+            n = min(budget, c.Q.shape[0])
+            budget -= n
+            if n < c.Q.shape[0]:
+                for k in ("Q", "A", "R", "track", "world"):
+                    setattr(c, k, getattr(c, k)[:n])
+        data.clips = [c for c in data.clips if c.Q.shape[0] > 0]
+    return data
+
+
+# --------------------------------------------------------------------------- model
+
+
+def fk_torch(R: torch.Tensor, off: torch.Tensor, parents: Sequence[int]) -> torch.Tensor:
+    """Joint positions [B, J, 3], root at the origin, from local rotations [B, J, 3, 3]
+    and offsets [B, J, 3] (contract: G_j = G_p R_j, p_j = p_p + G_p o_j)."""
+    G = [R[:, 0]]
+    p = [torch.zeros_like(off[:, 0])]
+    for j in range(1, len(parents)):
+        q = parents[j]
+        p.append(p[q] + (G[q] @ off[:, j, :, None])[..., 0])
+        G.append(G[q] @ R[:, j])
+    return torch.stack(p, 1)
+
+
+class TopologyModule(nn.Module):
+    """f, g, ik with the contract's normalisation as buffers (metres in and out)."""
+
+    def __init__(self, joints: int, parents: Sequence[int], width: int = 512, ik_width: int = 512):
+        super().__init__()
+        self.joints, self.parents = joints, list(parents)
+        self.net = models.Topology(joints, width=width, ik_width=ik_width)
+        J3 = joints * 3
+        for n, k in (("j_mean", J3), ("j_std", J3), ("o_mean", J3), ("o_std", J3), ("a_mean", models.POSE),
+                     ("a_std", models.POSE)):
+            self.register_buffer(n, torch.zeros(k) if n.endswith("mean") else torch.ones(k))
+
+    @property
+    def f(self):
+        return self.net.f
+
+    @property
+    def g(self):
+        return self.net.g
+
+    @property
+    def ik(self):
+        return self.net.ik
+
+    def set_stats(self, j_mean, j_std, o_mean, o_std, a_mean, a_std):
+        for n, v in zip(("j_mean", "j_std", "o_mean", "o_std", "a_mean", "a_std"),
+                        (j_mean, j_std, o_mean, o_std, a_mean, a_std)):
+            getattr(self, n).copy_(torch.as_tensor(np.asarray(v, np.float32).reshape(-1)))
+
+    def to_anchor(self, Q):
+        y = self.f((Q.flatten(1) - self.j_mean) / self.j_std)
+        return (y * self.a_std + self.a_mean).view(-1, anchor.J, 3)
+
+    def from_anchor(self, A):
+        y = self.g((A.flatten(1) - self.a_mean) / self.a_std)
+        return (y * self.j_std + self.j_mean).view(-1, self.joints, 3)
+
+    def ik6(self, Q, off):
+        x = torch.cat([(Q.flatten(1) - self.j_mean) / self.j_std, (off.flatten(1) - self.o_mean) / self.o_std], 1)
+        return self.ik(x).view(-1, self.joints, 6)
+
+    def solve(self, Q, off):
+        """(6D [B, J, 6], rotations [B, J, 3, 3], FK positions [B, J, 3])."""
+        r6 = self.ik6(Q, off)
+        R = matrix_from_6d_torch(r6)
+        return r6, R, fk_torch(R, off, self.parents)
+
+    def norms(self) -> Dict[str, np.ndarray]:
+        jm, js = self.j_mean.numpy(), self.j_std.numpy()
+        am, as_ = self.a_mean.numpy(), self.a_std.numpy()
+        im = np.concatenate([jm, self.o_mean.numpy()])
+        is_ = np.concatenate([js, self.o_std.numpy()])
+        return {"f.input_mean": jm, "f.input_std": js, "f.output_mean": am, "f.output_std": as_,
+                "g.input_mean": am, "g.input_std": as_, "g.output_mean": jm, "g.output_std": js,
+                "ik.input_mean": im, "ik.input_std": is_}
+
+
+def augment_bone_lengths(off: torch.Tensor, gen: torch.Generator, amount: float = 1.0) -> torch.Tensor:
+    B, J, _ = off.shape
+    g = torch.empty(B, 1, 1).uniform_(1 - 0.15 * amount, 1 + 0.15 * amount, generator=gen)
+    pb = torch.empty(B, J, 1).uniform_(1 - 0.1 * amount, 1 + 0.1 * amount, generator=gen)
+    return off * g * pb
+
+
+def topology_stats(data: TopoData, gen: torch.Generator):
+    Q, _, _, O = data.arrays("train")
+    Qf = Q.reshape(len(Q), -1)
+    o = torch.from_numpy(np.stack([c.offsets for c in data.clips if c.split == "train"]))
+    o = o[torch.randint(0, len(o), (4096,), generator=gen)]
+    oa = augment_bone_lengths(o, gen).reshape(4096, -1).numpy()
+    return (Qf.mean(0), models.floor_std(Qf.std(0)), oa.mean(0), models.floor_std(oa.std(0), 1e-3))
+
+
+# --------------------------------------------------------------------------- training
+
+
+@dataclass
+class TopoConfig:
+    steps: int = 3000
+    seconds: float = 0.0  # > 0: wall-clock budget, cosine lr over elapsed time (else ``steps``)
+    batch: int = 256
+    lr: float = 1e-3
+    lambda_anchor: float = 1.0
+    lambda_ik: float = 1.0
+    lambda_rot: float = 10.0
+    lambda_ae: float = 0.5
+    ae_every: int = 4  # L_ae (a pass through the 2.8M-parameter core) on every n-th step only
+    parts: str = "f,g,ik"  # any of f, g, ik ("f,g" trains f and g with L_to, L_from, L_ae)
+    seed: int = 0
+    width: int = 512
+    ik_width: int = 512
+    log_every: int = 50
+
+
+def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Optional[TopologyModule] = None,
+                   progress: bool = True):
+    """Returns (model, history dict). The core is frozen."""
+    from .train import seed_everything
+
+    gen = seed_everything(cfg.seed)
+    core.eval()
+    for p in core.parameters():
+        p.requires_grad_(False)
+    if model is None:
+        model = TopologyModule(data.joints, data.parents, cfg.width, cfg.ik_width)
+        model.set_stats(*topology_stats(data, gen), core.pose_mean.numpy(), core.pose_std.numpy())
+    parts = set(cfg.parts.split(","))
+    params = []
+    for n in ("f", "g", "ik"):
+        net = getattr(model, n)
+        for p in net.parameters():
+            p.requires_grad_(n in parts)
+        if n in parts:
+            params += list(net.parameters())
+    opt = torch.optim.Adam(params, lr=cfg.lr)
+    Q, A, R, O = (torch.from_numpy(x) for x in data.arrays("train"))
+    R6 = torch.from_numpy(matrix_to_6d(R.numpy()).astype(np.float32))
+    hist = {"loss": [], "seconds": 0.0}
+    t0 = time.time()
+    steps, step, sched, bar = cfg.steps, 0, None, None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=steps, desc=f"topology {data.convention}", dynamic_ncols=True)
+    cm2 = 1e4
+    timed = cfg.seconds > 0
+    if not timed:
+        sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(steps, 1), eta_min=cfg.lr * 0.03)
+    elif bar is not None:
+        bar.total = None
+    while (time.time() - t0 < cfg.seconds) if timed else (step < steps):
+        if timed:
+            frac = min(1.0, (time.time() - t0) / cfg.seconds)
+            for gr in opt.param_groups:
+                gr["lr"] = cfg.lr * (0.03 + 0.97 * 0.5 * (1 + np.cos(np.pi * frac)))
+        idx = torch.randint(0, Q.shape[0], (min(cfg.batch, Q.shape[0]),), generator=gen)
+        q, a, rr, o, r6 = Q[idx], A[idx], R[idx], O[idx], R6[idx]
+        loss = torch.zeros(())
+        if "f" in parts:
+            loss = loss + cfg.lambda_anchor * cm2 * ((model.to_anchor(q) - a) ** 2).mean()
+        if "g" in parts:
+            loss = loss + cfg.lambda_anchor * cm2 * ((model.from_anchor(a) - q) ** 2).mean()
+        if ("f" in parts or "g" in parts) and step % cfg.ae_every == 0:
+            rec = core(model.to_anchor(q))[0]
+            loss = loss + cfg.lambda_ae * cm2 * ((model.from_anchor(rec) - q) ** 2).mean()
+        if "ik" in parts:
+            o2 = augment_bone_lengths(o, gen)
+            half = o.shape[0] // 2  # half the batch keeps the captured proportions
+            o2[:half] = o[:half]
+            q2 = fk_torch(rr, o2, data.parents)
+            p6, _, pos = model.solve(q2, o2)
+            loss = loss + cfg.lambda_ik * (cm2 * ((pos - q2) ** 2).mean() + cfg.lambda_rot * ((p6 - r6) ** 2).mean())
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if sched is not None:
+            sched.step()
+        hist["loss"].append(float(loss))
+        step += 1
+        if bar is not None:
+            bar.update(1)
+            if step % cfg.log_every == 0:
+                bar.set_postfix(loss=f"{float(loss):.3f}")
+    if bar is not None:
+        bar.close()
+    hist["seconds"] = time.time() - t0
+    hist["steps"] = step
+    return model, hist
+
+
+# --------------------------------------------------------------------------- evaluation
+
+
+@torch.no_grad()
+def eval_topology(model: TopologyModule, data: TopoData, core: Optional[models.Core] = None,
+                  split: str = "test") -> dict:
+    """IK: r on the held-out normalised joints with the take's own offsets, FK, error
+    per joint (all Js joints incl. End Sites; the root is 0 by construction);
+    accuracy at X cm = fraction of frames whose worst joint is within X cm.
+    Also f (anchor MPJPE, 52 joints), g (skeleton MPJPE) and, with a core,
+    g(core(f(Q))) (the full autoencoding loop)."""
+    model.eval()
+    Q, A, R, O = (torch.from_numpy(x) for x in data.arrays(split))
+    out = {"split": split, "frames": int(Q.shape[0])}
+    if Q.shape[0] == 0:
+        return out
+    e, ef, eg, eae = [], [], [], []
+    for i in range(0, Q.shape[0], 2048):
+        q, a, o = Q[i:i + 2048], A[i:i + 2048], O[i:i + 2048]
+        _, _, pos = model.solve(q, o)
+        e.append((pos - q).norm(dim=-1))
+        ef.append((model.to_anchor(q) - a).norm(dim=-1).mean(-1))
+        eg.append((model.from_anchor(a) - q).norm(dim=-1).mean(-1))
+        if core is not None:
+            eae.append((model.from_anchor(core(model.to_anchor(q))[0]) - q).norm(dim=-1).mean(-1))
+    err = torch.cat(e) * 100  # cm [N, J]
+    worst = err.max(-1).values
+    out["ik"] = {"mpjpe_cm": float(err.mean()), "acc10": float((worst <= 10).float().mean()),
+                 "acc5": float((worst <= 5).float().mean()), "acc1": float((worst <= 1).float().mean()),
+                 "frames": int(err.shape[0])}
+    out["f_anchor_mpjpe_cm"] = float(torch.cat(ef).mean() * 100)
+    out["g_mpjpe_cm"] = float(torch.cat(eg).mean() * 100)
+    if eae:
+        out["ae_loop_mpjpe_cm"] = float(torch.cat(eae).mean() * 100)
+    model.train()
+    return out
+
+
+# --------------------------------------------------------------------------- checkpoints
+
+
+def save(model: TopologyModule, data: TopoData, path: str, core_id: int, extra: Optional[dict] = None):
+    os.makedirs(os.path.dirname(os.path.abspath(path)) or ".", exist_ok=True)
+    meta = {"convention": data.convention, "names": data.names, "parents": data.parents,
+            "skel_offsets": data.skel_offsets, "anchor_offsets": data.anchor_offsets, "root": data.root,
+            "lhip": data.lhip, "rhip": data.rhip, "root_height": data.root_height}
+    torch.save({"state": model.state_dict(), "meta": meta, "core_id": core_id,
+                "width": model.f.layers[0].out_features, "ik_width": model.ik.layers[0].out_features,
+                **(extra or {})}, path + ".tmp")
+    os.replace(path + ".tmp", path)
+
+
+def load(path: str):
+    """(model, TopoData without clips, checkpoint dict)."""
+    ck = torch.load(path)
+    m = ck["meta"]
+    data = TopoData(m["convention"], m["names"], m["parents"], m["skel_offsets"], m["anchor_offsets"], m["root"],
+                    m["lhip"], m["rhip"], m["root_height"])
+    model = TopologyModule(len(m["names"]), m["parents"], ck["width"], ck["ik_width"])
+    model.load_state_dict(ck["state"])
+    return model, data, ck
