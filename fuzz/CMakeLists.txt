@@ -1,6 +1,6 @@
 # libFuzzer harnesses (clang only): cmake -DCMAKE_CXX_COMPILER=clang++ -DUPE_BUILD_FUZZERS=ON
-# Each run first replays its committed corpus (fuzz/corpus/<name>: seeds and any
-# input that once crashed), so regressions are caught before new inputs are tried.
+# CI (scripts/test_all.sh) seeds each run with the fixtures in tests/data and
+# replays fuzz/regressions/<name> first, so old crashes are caught before new inputs are tried.
 foreach(harness fuzz_weights fuzz_bvh fuzz_asf_amc)
   add_executable(${harness} ${harness}.cpp)
   target_link_libraries(${harness} PRIVATE upe::upe)

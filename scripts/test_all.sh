@@ -37,12 +37,22 @@ stage "fuzzing: libFuzzer + ASan + UBSan, ${UPE_FUZZ_SECONDS:-60} s per harness"
 cmake -S . -B build-ci/fuzz -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo -DUPE_BUILD_FUZZERS=ON \
   -DUPE_BUILD_TESTS=OFF -DUPE_BUILD_BENCHMARKS=OFF -DUPE_BUILD_EXAMPLES=OFF >/dev/null
 cmake --build build-ci/fuzz -j"$jobs" --target fuzz_weights fuzz_bvh fuzz_asf_amc
+# Seeds are the test fixtures; an ASF/AMC seed is "ASF \0 AMC" (see fuzz/fuzz_asf_amc.cpp).
+mkdir -p build-ci/fuzz/seeds-asf_amc
+for pair in "01.asf 01_01_f600-618.amc" "131-dance.asf 131_04-dance_f100-119.amc"; do
+  set -- $pair
+  { cat "tests/data/asf_amc/$1"; printf '\0'; cat "tests/data/asf_amc/$2"; } >"build-ci/fuzz/seeds-asf_amc/$1.seed"
+done
+declare -A seeds=([weights]="$root/tests/data/weights" [bvh]="$root/tests/data/bvh"
+                  [asf_amc]="$root/build-ci/fuzz/seeds-asf_amc")
 for harness in weights bvh asf_amc; do
-  # New inputs go to a scratch folder; the committed corpus is only read.
-  # A crash leaves crash-* in build-ci/fuzz and fails here; commit it under fuzz/corpus/$harness.
+  # New inputs go to a scratch folder; seeds and regressions are only read.
+  # A crash leaves crash-* in build-ci/fuzz and fails here: add it to fuzz/regressions/$harness.
+  dirs=("${seeds[$harness]}")
+  [ -d "fuzz/regressions/$harness" ] && dirs+=("$root/fuzz/regressions/$harness")
   mkdir -p "build-ci/fuzz/found-$harness"
   (cd build-ci/fuzz && fuzz/fuzz_$harness -max_total_time="${UPE_FUZZ_SECONDS:-60}" -print_final_stats=1 \
-    "found-$harness" "$root/fuzz/corpus/$harness" 2>&1 | grep -E "^stat::number_of_executed_units|DONE|ERROR|SUMMARY")
+    "found-$harness" "${dirs[@]}" 2>&1 | grep -E "^stat::number_of_executed_units|DONE|ERROR|SUMMARY")
 done
 
 stage "benchmarks build"
