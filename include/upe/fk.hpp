@@ -4,6 +4,7 @@
 // buffers are set up, then run() every frame. No heap allocation.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 
@@ -80,10 +81,19 @@ struct FkJob {
   }
 
  private:
-  [[nodiscard]] static Status normalised(const glm::quat& q, int joint, glm::quat& out) {
-    const float len2 = q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z;
-    if (!(len2 > 1e-12f) || !std::isfinite(len2))
-      return Status::error(ErrorCode::non_finite, "FkJob: local rotation of joint %d is zero or non-finite", joint);
+  [[nodiscard]] static Status normalised(const glm::quat& q_in, int joint, glm::quat& out) {
+    glm::quat q = q_in;
+    if (!is_finite(q))
+      return Status::error(ErrorCode::non_finite, "FkJob: local rotation of joint %d is non-finite", joint);
+    float len2 = q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z;
+    if (!std::isfinite(len2)) {
+      // Finite but huge components: the squared length overflowed. Scale down first.
+      const float m = std::max(std::max(std::abs(q.w), std::abs(q.x)), std::max(std::abs(q.y), std::abs(q.z)));
+      q = q * (1.0f / m);
+      len2 = q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z;
+    }
+    if (!(len2 > 1e-12f))
+      return Status::error(ErrorCode::non_finite, "FkJob: local rotation of joint %d is zero", joint);
     out = q * (1.0f / std::sqrt(len2));
     return Status::ok();
   }

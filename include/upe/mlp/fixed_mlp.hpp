@@ -69,7 +69,7 @@ class FixedMlp {
     for (int s = 0; s < batch; ++s)
       for (int o = 0; o < kOutput; ++o)
         output[static_cast<std::size_t>(s * kOutput + o)] = result[s * kScratchWidth + o];
-    return Status::ok();
+    return detail::check_mlp_output(output);
   }
 
  private:

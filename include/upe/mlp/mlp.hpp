@@ -249,6 +249,15 @@ namespace detail {
     if (!std::isfinite(input[i])) return Status::error(ErrorCode::non_finite, "MLP input %zu is not finite", i);
   return Status::ok();
 }
+
+// Finite inputs and weights can still overflow (inputs near FLT_MAX): report
+// it instead of handing Inf or NaN to the next stage.
+[[nodiscard]] inline Status check_mlp_output(Span<const float> output) {
+  for (std::size_t i = 0; i < output.size(); ++i)
+    if (!std::isfinite(output[i]))
+      return Status::error(ErrorCode::non_finite, "MLP output %zu overflowed (input values too large)", i);
+  return Status::ok();
+}
 }  // namespace detail
 
 inline Status Mlp::run(MlpContext& ctx, Span<const float> input, Span<float> output, int batch) const {
@@ -270,7 +279,7 @@ inline Status Mlp::run(MlpContext& ctx, Span<const float> input, Span<float> out
   for (int b = 0; b < batch; ++b)
     std::memcpy(output.data() + static_cast<std::ptrdiff_t>(b) * out_n, x + b * x_stride,
                 sizeof(float) * static_cast<std::size_t>(out_n));
-  return Status::ok();
+  return detail::check_mlp_output(output);
 }
 
 }  // namespace upe
