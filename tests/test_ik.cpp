@@ -2,7 +2,6 @@
 // finite differences, weights, joint limits, errors, no allocation in run().
 #include <doctest/doctest.h>
 
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -364,32 +363,4 @@ TEST_CASE("ik: run() does not allocate") {
   CHECK(st.is_ok());
   CHECK(sg.is_ok());
   CHECK(after == before);
-}
-
-TEST_CASE("ik: timing on a 31-joint skeleton (reported, not asserted)") {
-  const Clip c = load_clip("bvh/mb2010_01_01.bvh", false);
-  upe::IkSettings settings;
-  settings.tolerance = 1e-5f;
-  upe::IkRefiner ik;
-  REQUIRE(upe::IkRefiner::create(c.skel, settings, {}, {}, ik).is_ok());
-  upe::IkContext ctx;
-  REQUIRE(upe::IkContext::create(ik, ctx).is_ok());
-  // Warm start from the neighbouring frame, the per-frame case.
-  int iterations = 0, runs = 0;
-  const auto t0 = std::chrono::steady_clock::now();
-  for (int rep = 0; rep < 50; ++rep)
-    for (int f = 2; f < c.motion.frame_count; ++f) {
-      const glm::vec3 root = c.motion.root_translations[static_cast<std::size_t>(f)];
-      const std::vector<glm::vec3> targets = fk_positions(c.skel, c.motion.frame_rotations(f), root);
-      std::vector<glm::quat> sol(c.motion.frame_rotations(f - 1).begin(), c.motion.frame_rotations(f - 1).end());
-      glm::vec3 r = root;
-      upe::IkResult res;
-      REQUIRE(ik.run(ctx, targets, sol, r, &res).is_ok());
-      iterations += res.iterations;
-      ++runs;
-    }
-  const double us =
-      std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count() / double(runs);
-  MESSAGE("ik 31 joints, warm start from the previous frame: " << us << " us per solve (incl. test FK), "
-                                                               << double(iterations) / double(runs) << " iterations");
 }
