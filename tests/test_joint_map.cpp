@@ -5,14 +5,15 @@
 #include <string>
 #include <vector>
 
-#include "gltf_skeleton.hpp"
+#include "joint_map_test_helpers.hpp"
 #include "upe/io/asf_amc.hpp"
 #include "upe/io/bvh.hpp"
 #include "upe/retarget/joint_map.hpp"
 
-namespace {
+using upe_test::check_map;
+using upe_test::data_path;
 
-std::string data_path(const std::string& rel) { return std::string(UPE_TEST_DATA_DIR) + "/" + rel; }
+namespace {
 
 upe::Skeleton bvh_skeleton(const char* file) {
   upe::Skeleton s;
@@ -28,23 +29,6 @@ upe::Skeleton named(const std::vector<std::pair<const char*, const char*>>& join
   for (const auto& [name, parent] : joints) s.add_joint(name, parent ? s.find(parent) : -1, {0, 0.1f, 0});
   REQUIRE(upe::validate_skeleton(s).is_ok());
   return s;
-}
-
-std::string mapped(const upe::Skeleton& s, const upe::JointMap& m, const char* anchor) {
-  const int j = m[anchor];
-  return j < 0 ? std::string("-") : s.names[static_cast<std::size_t>(j)];
-}
-
-void check_map(const upe::Skeleton& s, std::initializer_list<std::pair<const char*, const char*>> expect,
-               upe::Span<const upe::JointNameOverride> overrides = {}) {
-  upe::JointMap m;
-  const upe::Status st = upe::map_joints_by_name(s, overrides, m);
-  REQUIRE_MESSAGE(st.is_ok(), st.message());
-  for (const auto& e : expect) {
-    const char* anchor = e.first;  // not a structured binding: CAPTURE's lambda must capture it
-    CAPTURE(anchor);
-    CHECK(mapped(s, m, anchor) == e.second);
-  }
 }
 
 }  // namespace
@@ -315,53 +299,4 @@ TEST_CASE("joint map: engine conventions (Mixamo, Unreal, Godot, Blender, UpperA
              {"left_knee", "Bip01 L Calf"},
              {"left_foot", "Bip01 L Toe0"},
              {"left_collar", "Bip01 L Clavicle"}});
-}
-
-TEST_CASE("joint map: glTF characters, overrides and the unmapped-joint error") {
-  const std::string dir = data_path("gltf/");
-  // Quaternius robot: a humanoid Blender rig whose hands are "Palm*" (no hand/wrist name).
-  tinygltf::Model model;
-  REQUIRE(upe_test::gltf::load_glb(dir + "Quaternius_Robot.glb", model).is_ok());
-  upe_test::gltf::SkinSkeleton sk;
-  REQUIRE(upe_test::gltf::skeleton_from_skin(model, 0, sk).is_ok());
-  upe::JointMap m;
-  upe::Status st = upe::map_joints_by_name(sk.skeleton, {}, m);
-  CHECK(st.code() == upe::ErrorCode::unknown_joint);
-  CHECK(std::string(st.message()) == "joint map: 2 required joints unmapped: left_wrist, right_wrist (add overrides)");
-  const upe::JointNameOverride fix[] = {{"left_wrist", "Palm2.L"}, {"right_wrist", "Palm2.R"}};
-  check_map(sk.skeleton,
-            {{"pelvis", "Hips"},
-             {"left_hip", "UpperLeg.L"},
-             {"left_knee", "LowerLeg.L"},
-             {"left_ankle", "Foot.L"},
-             {"left_collar", "Shoulder.L"},
-             {"left_shoulder", "UpperArm.L"},
-             {"left_elbow", "LowerArm.L"},
-             {"left_wrist", "Palm2.L"},
-             {"neck", "Neck"},
-             {"head", "Head"},
-             {"left_middle1", "Middle1.L"},
-             {"left_index1", "Index.L"}},
-            fix);
-  // Stamenov girl: "LowerSpine"/"UpperSpine", root "Root", palms again.
-  tinygltf::Model girl;
-  REQUIRE(upe_test::gltf::load_glb(dir + "Stamenov_girl.glb", girl).is_ok());
-  REQUIRE(upe_test::gltf::skeleton_from_skin(girl, 0, sk).is_ok());
-  const upe::JointNameOverride fix2[] = {{"left_wrist", "Palm.L"}, {"right_wrist", "Palm.R"}};
-  check_map(sk.skeleton, {{"pelvis", "Root"}, {"spine1", "LowerSpine"}, {"spine3", "UpperSpine"}, {"neck", "Neck"}},
-            fix2);
-  // Override errors.
-  const upe::JointNameOverride bad1[] = {{"left_wristt", "Palm.L"}};
-  CHECK(upe::map_joints_by_name(sk.skeleton, bad1, m).code() == upe::ErrorCode::unknown_joint);
-  const upe::JointNameOverride bad2[] = {{"left_wrist", "NoSuchJoint"}};
-  CHECK(upe::map_joints_by_name(sk.skeleton, bad2, m).code() == upe::ErrorCode::unknown_joint);
-  const upe::JointNameOverride dup[] = {{"left_wrist", "Palm.L"}, {"right_wrist", "Palm.L"}};
-  CHECK(upe::map_joints_by_name(sk.skeleton, dup, m).code() == upe::ErrorCode::invalid_argument);
-  // CesiumMan: no names to go by at all: everything through overrides, or a clear list.
-  tinygltf::Model cesium;
-  REQUIRE(upe_test::gltf::load_glb(dir + "CesiumMan.glb", cesium).is_ok());
-  REQUIRE(upe_test::gltf::skeleton_from_skin(cesium, 0, sk).is_ok());
-  st = upe::map_joints_by_name(sk.skeleton, {}, m);
-  CHECK(st.code() == upe::ErrorCode::unknown_joint);
-  CHECK(std::string(st.message()).find("left_knee") != std::string::npos);
 }
