@@ -13,11 +13,34 @@ if(UPE_BUILD_TESTS)
 endif()
 
 # Retargeting (issue 4): upe-retarget and upe-eval.
+# glTF targets/outputs need tinygltf (Debian libtinygltf-dev: header + shared library); the skin reader
+# is tests/gltf_skeleton.hpp (shared with the tests). Without it upe-retarget handles BVH only.
+find_package(TinyGLTF QUIET)
 add_executable(upe_retarget upe_retarget.cpp)
 target_link_libraries(upe_retarget PRIVATE upe::upe)
 set_target_properties(upe_retarget PROPERTIES OUTPUT_NAME upe-retarget)
 upe_internal_target(upe_retarget)
+if(TinyGLTF_FOUND)
+  target_link_libraries(upe_retarget PRIVATE TinyGLTF::TinyGLTF)
+  target_compile_definitions(upe_retarget PRIVATE UPE_WITH_GLTF=1)
+else()
+  message(STATUS "tinygltf not found: upe-retarget is built without glTF support")
+  target_compile_definitions(upe_retarget PRIVATE UPE_WITH_GLTF=0)
+endif()
 add_executable(upe_eval upe_eval.cpp)
 target_link_libraries(upe_eval PRIVATE upe::upe)
 set_target_properties(upe_eval PROPERTIES OUTPUT_NAME upe-eval)
 upe_internal_target(upe_eval)
+# The demo's retarget as a test when the trained models are there at configure time (models/ is filled by
+# training/train_all.sh): the shipped CMU walk onto CesiumMan (glTF, mapped by name) and onto the m21 rig.
+if(UPE_BUILD_TESTS AND EXISTS ${PROJECT_SOURCE_DIR}/models/cmu_mb_bf16.upew)
+  add_test(NAME upe_retarget_gltf
+           COMMAND upe_retarget ${PROJECT_SOURCE_DIR}/examples/data/cmu_mb_walk_02_01.bvh --start 1 --step 4
+                   --frames 30 --to ${PROJECT_SOURCE_DIR}/tests/data/gltf/CesiumMan.glb
+                   --map-file ${PROJECT_SOURCE_DIR}/examples/data/CesiumMan.map -o upe_retarget_test.glb
+                   --sheet upe_retarget_test.png --models ${PROJECT_SOURCE_DIR}/models)
+  add_test(NAME upe_retarget_bvh
+           COMMAND upe_retarget ${PROJECT_SOURCE_DIR}/examples/data/cmu_mb_walk_02_01.bvh --start 1 --step 4
+                   --frames 30 --to ${PROJECT_SOURCE_DIR}/tests/data/bvh/m21_walk.bvh -o upe_retarget_test.bvh
+                   --models ${PROJECT_SOURCE_DIR}/models)
+endif()

@@ -1,30 +1,64 @@
-// upe-retarget: retarget a BVH clip onto another skeleton and write BVH.
+// upe-retarget: retarget a BVH clip onto another skeleton (BVH or a rigged
+// glTF character) and write BVH or an animated glTF.
 //
-//   upe-retarget SOURCE.bvh --to TARGET.bvh -o OUT.bvh [--models DIR] [--core FILE]
-//                [--no-refine] [--frames N]
+//   upe-retarget SOURCE.bvh --to TARGET.(bvh|glb|gltf) -o OUT.(bvh|glb|gltf)
+//                [--models DIR] [--core FILE] [--no-refine] [--no-contacts]
+//                [--start F] [--frames N] [--step K]     clip: frames F, F+K, ... (N of them)
+//                [--map anchor=joint]... [--map-file FILE]  name-mapping overrides (module-less targets)
+//                [--sheet OUT.png] [--columns C]          contact sheet: source and target over C frames
 //
-// Modules: every topology module (*.upew, kind "topology") in --models (default
-// models/) is loaded; the source and target skeletons each pick the module
-// whose SKEL joint names equal theirs. The target's own rest offsets (its
-// proportions) are used for the IK network and the refiner. Prints the
-// per-stage time per frame. glTF targets need presets (not exported yet).
+// Modules: every topology module (*.upew, kind "topology") in --models
+// (default models/) is loaded; the source and the target each pick the module
+// whose SKEL joint names and parents equal theirs. The target's own rest
+// offsets (its proportions) are used by the IK network and the refiner.
+// A target without a module (every glTF character shipped in tests/data, any
+// other rig) is decoded through the anchor: its joints are mapped to the
+// anchor joints by name (joint_map.hpp's patterns plus --map / --map-file
+// overrides), the pose decoder runs under the character's proportions and the
+// gradient IK refiner solves the character's rotations and root translation
+// (MappedTargetContext). A source without a module is encoded through the
+// presets (MODULE_CONTRACT.md section 5, models/preset_*.upew): its joints are
+// mapped by name (patterns only) and the preset that maps the most of them is
+// used, its other joints filled in (PresetEncodeContext). glTF targets are written as a copy of the
+// character with the clip as its only animation (.glb or .gltf).
+// Prints the per-stage time per frame.
 #include <dirent.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <fstream>
 #include <memory>
 #include <string>
 #include <vector>
 
+#include "contact_sheet.hpp"
+#if UPE_WITH_GLTF
+#include "gltf_character.hpp"
+#endif
 #include "upe/io/bvh.hpp"
 #include "upe/io/bvh_writer.hpp"
+#include "upe/retarget/joint_map.hpp"
+#include "upe/retarget/mapped_target.hpp"
+#include "upe/retarget/preset.hpp"
 #include "upe/retarget/retarget.hpp"
 
 namespace {
 
-int fail(const char* what, const upe::Status& st) {
-  std::fprintf(stderr, "upe-retarget: %s: %s (%s)\n", what, st.message(), upe::error_code_name(st.code()));
+bool ends_with(const std::string& s, const char* suffix) {
+  const std::size_t n = std::strlen(suffix);
+  if (s.size() < n) return false;
+  for (std::size_t i = 0; i < n; ++i) {
+    char a = s[s.size() - n + i];
+    if (a >= 'A' && a <= 'Z') a = static_cast<char>(a - 'A' + 'a');
+    if (a != suffix[i]) return false;
+  }
+  return true;
+}
+
+int fail(const std::string& what, const upe::Status& st) {
+  std::fprintf(stderr, "upe-retarget: %s: %s (%s)\n", what.c_str(), st.message(), upe::error_code_name(st.code()));
   return 1;
 }
 
@@ -38,81 +72,213 @@ std::vector<std::string> upew_files(const std::string& dir) {
     }
     closedir(d);
   }
+  std::sort(out.begin(), out.end());
   return out;
 }
+
+std::string trim(const std::string& s) {
+  std::size_t a = 0, b = s.size();
+  while (a < b && (s[a] == ' ' || s[a] == '\t' || s[a] == '\r')) ++a;
+  while (b > a && (s[b - 1] == ' ' || s[b - 1] == '\t' || s[b - 1] == '\r')) --b;
+  return s.substr(a, b - a);
+}
+
+// "anchor=joint" -> pair; false on a malformed line.
+bool parse_override(const std::string& line, std::pair<std::string, std::string>& out) {
+  const std::size_t eq = line.find('=');
+  if (eq == std::string::npos) return false;
+  out = {trim(line.substr(0, eq)), trim(line.substr(eq + 1))};
+  return !out.first.empty();
+}
+
+struct StageSum {
+  upe::RetargetTiming t;
+  void add(const upe::RetargetTiming& x) {
+    t.fk_normalise += x.fk_normalise;
+    t.f += x.f;
+    t.encoder += x.encoder;
+    t.pose_decoder += x.pose_decoder;
+    t.g += x.g;
+    t.ik_net += x.ik_net;
+    t.refine += x.refine;
+    t.root += x.root;
+  }
+};
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string source, target, out, models = "models", core_path;
-  bool refine = true;
-  int max_frames = -1;
+  std::string source, target, out, models = "models", core_path, sheet, map_file;
+  std::vector<std::pair<std::string, std::string>> overrides;
+  bool refine = true, contacts = true;
+  int max_frames = -1, start = 0, step = 1, columns = 6;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string { return i + 1 < argc ? argv[++i] : std::string(); };
-    if (a == "--to")
+    if (a == "--to") {
       target = next();
-    else if (a == "-o")
+    } else if (a == "-o") {
       out = next();
-    else if (a == "--models")
+    } else if (a == "--models") {
       models = next();
-    else if (a == "--core")
+    } else if (a == "--core") {
       core_path = next();
-    else if (a == "--no-refine")
+    } else if (a == "--no-refine") {
       refine = false;
-    else if (a == "--frames")
+    } else if (a == "--no-contacts") {
+      contacts = false;
+    } else if (a == "--frames") {
       max_frames = std::atoi(next().c_str());
-    else if (source.empty() && a[0] != '-')
+    } else if (a == "--start") {
+      start = std::atoi(next().c_str());
+    } else if (a == "--step") {
+      step = std::max(1, std::atoi(next().c_str()));
+    } else if (a == "--sheet") {
+      sheet = next();
+    } else if (a == "--columns") {
+      columns = std::max(1, std::atoi(next().c_str()));
+    } else if (a == "--map-file") {
+      map_file = next();
+    } else if (a == "--map") {
+      std::pair<std::string, std::string> o;
+      if (!parse_override(next(), o)) {
+        std::fprintf(stderr, "upe-retarget: --map takes anchor_joint=skeleton_joint\n");
+        return 2;
+      }
+      overrides.push_back(o);
+    } else if (source.empty() && a[0] != '-') {
       source = a;
-    else {
+    } else {
       std::fprintf(stderr, "upe-retarget: unknown argument '%s'\n", a.c_str());
       return 2;
     }
   }
   if (source.empty() || target.empty() || out.empty()) {
-    std::fprintf(stderr, "usage: upe-retarget SOURCE.bvh --to TARGET.bvh -o OUT.bvh [--models DIR] [--core FILE]\n");
+    std::fprintf(stderr,
+                 "usage: upe-retarget SOURCE.bvh --to TARGET.(bvh|glb|gltf) -o OUT.(bvh|glb|gltf) [--models DIR]\n"
+                 "       [--core FILE] [--no-refine] [--no-contacts] [--start F] [--frames N] [--step K] [--map "
+                 "anchor=joint]...\n"
+                 "       [--map-file FILE] [--sheet OUT.png] [--columns C]\n");
     return 2;
   }
-  if (target.size() > 4 && target.compare(target.size() - 4, 4, ".glb") == 0) {
-    std::fprintf(stderr, "upe-retarget: glTF targets go through the presets, which are not exported yet\n");
-    return 1;
+  if (!map_file.empty()) {
+    std::ifstream in(map_file);
+    if (!in) return fail(map_file, upe::Status::error(upe::ErrorCode::io_error, "cannot open the map file"));
+    std::string line;
+    int n = 0;
+    while (std::getline(in, line)) {
+      ++n;
+      line = trim(line.substr(0, line.find('#')));
+      if (line.empty()) continue;
+      std::pair<std::string, std::string> o;
+      if (!parse_override(line, o))
+        return fail(map_file, upe::Status::error(upe::ErrorCode::parse_error,
+                                                 "line %d: expected anchor_joint = skeleton_joint", n));
+      overrides.push_back(o);
+    }
   }
-  if (core_path.empty()) core_path = models + "/core.upew";
+  const bool gltf_target = ends_with(target, ".glb") || ends_with(target, ".gltf");
+  const bool gltf_out = ends_with(out, ".glb") || ends_with(out, ".gltf");
+#if !UPE_WITH_GLTF
+  if (gltf_target || gltf_out) {
+    std::fprintf(stderr, "upe-retarget: built without tinygltf: glTF targets and outputs are not available\n");
+    return 2;
+  }
+#endif
+  if (gltf_out != gltf_target) {
+    std::fprintf(stderr, "upe-retarget: a %s target is written as %s (-o %s)\n", gltf_target ? "glTF" : "BVH",
+                 gltf_target ? ".glb or .gltf" : ".bvh", out.c_str());
+    return 2;
+  }
+  // Models.
+  if (core_path.empty()) {
+    // The bf16 core when shipped (the modules are bf16 and were exported against it; same core_id).
+    core_path = models + "/core_bf16.upew";
+    if (std::FILE* f = std::fopen(core_path.c_str(), "rb"))
+      std::fclose(f);
+    else
+      core_path = models + "/core.upew";
+  }
   upe::CoreModel core;
-  if (auto st = upe::CoreModel::load_file(core_path.c_str(), core); !st) return fail(core_path.c_str(), st);
+  if (auto st = upe::CoreModel::load_file(core_path.c_str(), core); !st) return fail(core_path, st);
   std::vector<std::unique_ptr<upe::TopologyModel>> modules;
+  std::vector<std::unique_ptr<upe::PresetModel>> presets;
   for (const std::string& f : upew_files(models)) {
     std::vector<uint8_t> bytes;
     upe::WeightsFile wf;
     if (!upe::read_file_bytes(f.c_str(), bytes) || !upe::WeightsFile::parse(bytes, wf)) continue;
+    if (wf.module_kind() == "preset" && wf.core_id() == core.core_id()) {
+      auto p = std::make_unique<upe::PresetModel>();
+      if (auto st = upe::PresetModel::load(wf, core, *p); !st) return fail(f, st);
+      presets.push_back(std::move(p));
+      continue;
+    }
     if (wf.module_kind() != "topology") continue;
     auto m = std::make_unique<upe::TopologyModel>();
-    if (auto st = upe::TopologyModel::load(wf, core, *m); !st) return fail(f.c_str(), st);
+    if (auto st = upe::TopologyModel::load(wf, core, *m); !st) return fail(f, st);
     modules.push_back(std::move(m));
   }
-  upe::Skeleton src_skel, tgt_skel;
-  upe::Motion clip, tgt_rest;
-  if (auto st = upe::read_bvh_file(source, {}, src_skel, clip); !st) return fail(source.c_str(), st);
-  if (auto st = upe::read_bvh_file(target, {}, tgt_skel, tgt_rest); !st) return fail(target.c_str(), st);
   auto pick = [&](const upe::Skeleton& s) -> const upe::TopologyModel* {
     for (const auto& m : modules)
-      if (m->skeleton().names == s.names) return m.get();
+      if (m->skeleton().names == s.names && m->skeleton().parents == s.parents) return m.get();
     return nullptr;
   };
+  // Source clip.
+  upe::Skeleton src_skel;
+  upe::Motion full;
+  if (auto st = upe::read_bvh_file(source, {}, src_skel, full); !st) return fail(source, st);
   const upe::TopologyModel* sm = pick(src_skel);
-  const upe::TopologyModel* tm = pick(tgt_skel);
-  if (sm == nullptr || tm == nullptr) {
-    std::fprintf(stderr, "upe-retarget: no module in %s for the %s skeleton (%d joints)\n", models.c_str(),
-                 sm == nullptr ? "source" : "target", sm == nullptr ? src_skel.joint_count() : tgt_skel.joint_count());
+  // No module: the preset with the most joints that the source's names cover.
+  const upe::PresetModel* sp = nullptr;
+  upe::JointMap src_map;
+  if (sm == nullptr) {
+    upe::Status ms = upe::map_joints_by_name(src_skel, {}, src_map);
+    if (!ms) return fail(source + " (no module for this skeleton; mapping it to a preset by name)", ms);
+    // The preset that maps the most of the source's joints (its other joints are filled in), the smaller on a tie.
+    for (const auto& p : presets)
+      if (sp == nullptr || p->mapped(src_map) > sp->mapped(src_map) ||
+          (p->mapped(src_map) == sp->mapped(src_map) && p->anchor_joints().size() < sp->anchor_joints().size()))
+        sp = p.get();
+    if (sp == nullptr) {
+      std::fprintf(stderr,
+                   "upe-retarget: no module in %s for the source skeleton (%d joints, root '%s') and no preset "
+                   "(preset_*.upew, %zu loaded)\n",
+                   models.c_str(), src_skel.joint_count(), src_skel.names[0].c_str(), presets.size());
+      return 1;
+    }
+  }
+  const std::string source_kind = sm != nullptr ? sm->name() : "preset " + sp->name();
+  const std::size_t js = static_cast<std::size_t>(src_skel.joint_count());
+  upe::Motion clip;
+  clip.joint_count = full.joint_count;
+  clip.frame_time = full.frame_time * step;
+  for (int f = std::max(0, start); f < full.frame_count && (max_frames <= 0 || clip.frame_count < max_frames);
+       f += step) {
+    const upe::Span<const glm::quat> r = full.frame_rotations(f);
+    clip.local_rotations.insert(clip.local_rotations.end(), r.begin(), r.end());
+    clip.root_translations.push_back(full.root_translations[static_cast<std::size_t>(f)]);
+    ++clip.frame_count;
+  }
+  if (clip.frame_count < 1) {
+    std::fprintf(stderr, "upe-retarget: no frames selected (the clip has %d)\n", full.frame_count);
     return 1;
   }
-  upe::RetargetOptions opt;
-  opt.refine = refine;
-  opt.measure_timing = true;
-  upe::RetargetContext ctx;
-  if (auto st = upe::RetargetContext::create(core, sm, tm, 1, opt, ctx, &src_skel, &tgt_skel); !st)
-    return fail("context", st);
-  const int frames = max_frames > 0 && max_frames < clip.frame_count ? max_frames : clip.frame_count;
+  const int frames = clip.frame_count;
+  // Target.
+#if UPE_WITH_GLTF
+  upe_example::GltfCharacter character;
+#endif
+  upe::Skeleton tgt_skel;
+  if (gltf_target) {
+#if UPE_WITH_GLTF
+    if (auto st = upe_example::load_gltf_character(target, character); !st) return fail(target, st);
+    tgt_skel = character.skin.skeleton;
+#endif
+  } else {
+    upe::Motion tgt_rest;
+    if (auto st = upe::read_bvh_file(target, {}, tgt_skel, tgt_rest); !st) return fail(target, st);
+  }
+  const upe::TopologyModel* tm = pick(tgt_skel);
   const std::size_t jt = static_cast<std::size_t>(tgt_skel.joint_count());
   upe::Motion result;
   result.frame_count = frames;
@@ -120,39 +286,126 @@ int main(int argc, char** argv) {
   result.frame_time = clip.frame_time;
   result.local_rotations.resize(static_cast<std::size_t>(frames) * jt);
   result.root_translations.resize(static_cast<std::size_t>(frames));
-  upe::RetargetTiming sum;
-  double worst_ik = 0.0;
+  StageSum sum;
+  double worst_ik = 0.0, mean_ik = 0.0;
+  float root_scale = 1.0f;
+  std::string target_kind;
+  upe::JointMap map;
+  // Encoder: the source's module, else its preset.
+  upe::RetargetOptions eopt;
+  eopt.measure_timing = true;
+  eopt.frame_time = clip.frame_time;
+  eopt.foot_contacts = contacts;
+  upe::RetargetContext enc;
+  upe::PresetEncodeContext penc;
+  float src_root_height = 0.0f;
+  if (sm != nullptr) {
+    if (auto st = upe::RetargetContext::create(core, sm, nullptr, 1, eopt, enc, &src_skel); !st)
+      return fail("encode context", st);
+    src_root_height = enc.source_root_height();
+  } else {
+    if (auto st = upe::PresetEncodeContext::create(core, *sp, src_skel, src_map, 1, penc, true); !st)
+      return fail("preset encode context", st);
+    src_root_height = penc.source_root_height();
+  }
+  // Decoder: the target's module, else the anchor + refiner on its joints mapped by name.
+  upe::RetargetContext dec;
+  upe::MappedTargetContext mdec;
+  if (tm != nullptr) {
+    target_kind = "module " + tm->name();
+    upe::RetargetOptions opt = eopt;
+    opt.refine = refine;
+    if (auto st = upe::RetargetContext::create(core, nullptr, tm, 1, opt, dec, nullptr, &tgt_skel); !st)
+      return fail("decode context", st);
+    if (src_root_height > 0.0f)
+      if (auto st = dec.set_root_scale(dec.target_root_height() / src_root_height); !st) return fail("root scale", st);
+    root_scale = dec.root_scale();
+  } else {
+    std::vector<upe::JointNameOverride> ov;
+    for (const auto& o : overrides) ov.push_back({o.first, o.second});
+    if (auto st = upe::map_joints_by_name(tgt_skel, ov, map); !st)
+      return fail(target + " (no module for this skeleton; mapping its joints to the anchor by name)", st);
+    target_kind = "no module: anchor + refiner, " + std::to_string(map.mapped_count()) + " joints mapped by name";
+    upe::MappedTargetOptions mopt;
+    mopt.measure_timing = true;
+    mopt.foot_contacts = contacts;
+    if (auto st = upe::MappedTargetContext::create(core, tgt_skel, map, 1, mopt, mdec, src_root_height); !st)
+      return fail("target context", st);
+    root_scale = mdec.root_scale();
+  }
+  std::vector<float> latent(static_cast<std::size_t>(core.latent_size()));
   for (int f = 0; f < frames; ++f) {
     const glm::vec3 root = clip.root_translations[static_cast<std::size_t>(f)];
-    upe::Span<glm::quat> rot(result.local_rotations.data() + static_cast<std::size_t>(f) * jt, jt);
-    if (auto st = ctx.retarget(clip.frame_rotations(f), upe::Span<const glm::vec3>(&root, 1), rot,
-                               upe::Span<glm::vec3>(&result.root_translations[static_cast<std::size_t>(f)], 1));
+    upe::RootMotion m;
+    upe::RootFrame fr;
+    const upe::Span<const glm::vec3> root_span(&root, 1);
+    if (auto st = sm != nullptr ? enc.encode(clip.frame_rotations(f), root_span, latent,
+                                             upe::Span<upe::RootMotion>(&m, 1), 1, upe::Span<upe::RootFrame>(&fr, 1))
+                                : penc.encode(clip.frame_rotations(f), root_span, latent,
+                                              upe::Span<upe::RootMotion>(&m, 1), 1, upe::Span<upe::RootFrame>(&fr, 1));
         !st)
-      return fail("retarget", st);
-    const upe::RetargetTiming& t = ctx.timing();
-    sum.fk_normalise += t.fk_normalise;
-    sum.f += t.f;
-    sum.encoder += t.encoder;
-    sum.pose_decoder += t.pose_decoder;
-    sum.g += t.g;
-    sum.ik_net += t.ik_net;
-    sum.refine += t.refine;
-    sum.root += t.root;
-    if (refine) worst_ik = std::max(worst_ik, double(ctx.ik_result(0).max_error));
+      return fail("encode", st);
+    sum.add(sm != nullptr ? enc.timing() : penc.timing());
+    upe::Span<glm::quat> rot(result.local_rotations.data() + static_cast<std::size_t>(f) * jt, jt);
+    upe::Span<glm::vec3> root_out(&result.root_translations[static_cast<std::size_t>(f)], 1);
+    const upe::Span<const upe::RootMotion> mspan(&m, 1);
+    const upe::Span<const upe::RootFrame> fspan(&fr, 1);
+    if (auto st = tm != nullptr ? dec.decode(latent, mspan, rot, root_out, 1, fspan)
+                                : mdec.decode(latent, mspan, rot, root_out, 1, fspan);
+        !st)
+      return fail("decode", st);
+    sum.add(tm != nullptr ? dec.timing() : mdec.timing());
+    const upe::IkResult& r = tm != nullptr ? dec.ik_result(0) : mdec.ik_result(0);
+    if (refine || tm == nullptr) {
+      worst_ik = std::max(worst_ik, double(r.max_error));
+      mean_ik += double(r.rms_error);
+    }
   }
-  if (auto st = upe::write_bvh_file(out, tgt_skel, result); !st) return fail(out.c_str(), st);
+  // Outputs.
+  if (gltf_target) {
+#if UPE_WITH_GLTF
+    if (auto st = upe_example::write_gltf_animation(character, result, out, "upe_retarget"); !st) return fail(out, st);
+#endif
+  } else {
+    if (auto st = upe::write_bvh_file(out, tgt_skel, result); !st) return fail(out, st);
+  }
   const double k = 1.0 / frames;
+  const upe::RetargetTiming& t = sum.t;
   std::printf("%s (%s, %d joints) -> %s (%s, %d joints): %d frames, root scale %.3f\n", source.c_str(),
-              sm->name().c_str(), src_skel.joint_count(), target.c_str(), tm->name().c_str(), tgt_skel.joint_count(),
-              frames, double(ctx.root_scale()));
-  std::printf("per frame, microseconds (%s MLP kernels):\n", upe::Mlp::backend_name());
+              source_kind.c_str(), src_skel.joint_count(), target.c_str(), target_kind.c_str(), tgt_skel.joint_count(),
+              frames, double(root_scale));
+  std::printf("per frame, microseconds (%s MLP kernels, one core):\n", upe::Mlp::backend_name());
   std::printf(
       "  fk+normalise %8.1f\n  f            %8.1f\n  encoder      %8.1f\n  pose_decoder %8.1f\n"
       "  g            %8.1f\n  ik network   %8.1f\n  refiner      %8.1f\n  root motion  %8.1f\n"
       "  total        %8.1f\n",
-      sum.fk_normalise * k, sum.f * k, sum.encoder * k, sum.pose_decoder * k, sum.g * k, sum.ik_net * k, sum.refine * k,
-      sum.root * k, sum.total() * k);
-  if (refine) std::printf("refiner: worst joint off its g target %.3f cm\n", worst_ik * 100.0);
+      t.fk_normalise * k, t.f * k, t.encoder * k, t.pose_decoder * k, t.g * k, t.ik_net * k, t.refine * k, t.root * k,
+      t.total() * k);
+  if (tm == nullptr)
+    std::printf("  (no module: g and the IK network are not used; the refiner solves from the decoded anchor)\n");
+  if (refine || tm == nullptr)
+    std::printf("refiner: joints off their targets, RMS %.3f cm mean, worst joint %.3f cm\n", 100.0 * mean_ik * k,
+                worst_ik * 100.0);
   std::printf("wrote %s\n", out.c_str());
+  if (!sheet.empty()) {
+    std::vector<upe_example::SheetRow> rows(2);
+    rows[0].label = "SOURCE " + source_kind + " (" + std::to_string(src_skel.joint_count()) + " JOINTS)";
+    rows[0].skeleton = &src_skel;
+    rows[0].world.resize(js * static_cast<std::size_t>(frames));
+    rows[0].frame_time = clip.frame_time;
+    upe::FkJob fs{&src_skel, frames, clip.local_rotations, clip.root_translations, {}, rows[0].world, {}};
+    if (auto st = fs.run(); !st) return fail("source FK", st);
+    std::string tname = target.substr(target.find_last_of('/') + 1);
+    rows[1].label = "TARGET " + tname + " (" + (tm != nullptr ? tm->name() : std::string("MAPPED BY NAME")) + ", " +
+                    std::to_string(tgt_skel.joint_count()) + " JOINTS)";
+    rows[1].skeleton = &tgt_skel;
+    rows[1].world.resize(jt * static_cast<std::size_t>(frames));
+    rows[1].frame_time = clip.frame_time;
+    upe::FkJob ft{&tgt_skel, frames, result.local_rotations, result.root_translations, {}, rows[1].world, {}};
+    if (auto st = ft.run(); !st) return fail("target FK", st);
+    const std::string title = "UPE RETARGET  " + source.substr(source.find_last_of('/') + 1) + " -> " + tname;
+    if (auto st = upe_example::write_contact_sheet(sheet, rows, frames, columns, title); !st) return fail(sheet, st);
+    std::printf("wrote %s\n", sheet.c_str());
+  }
   return 0;
 }

@@ -1,11 +1,36 @@
 #!/usr/bin/env bash
-# The main job on a fresh Debian machine: install, build, run the demo on shipped data.
-# Until the retargeting demo (issue 4) exists this is the runtime-core example:
-# BVH -> FK -> MLP from a weights file.
+# The main job on a fresh Debian machine: install, build, retarget a shipped CMU take.
+#
+#   1. a held-out CMU walk (examples/data/cmu_mb_walk_02_01.bvh, Motionbuilder-friendly skeleton,
+#      38 joints, 120 Hz; played at 30 Hz) onto the rigged glTF character tests/data/gltf/CesiumMan.glb
+#      (no module of its own: joints mapped by name with examples/data/CesiumMan.map, anchor decoded
+#      under its proportions, gradient IK refiner) -> an animated .glb;
+#   2. the same take onto another BVH skeleton (tests/data/bvh/m21_walk.bvh's 26-joint rig; through
+#      its module when models/ has one, else mapped by name like the glTF character) -> .bvh;
+#   each prints the per-stage time per frame and writes a PNG contact sheet (source and target
+#   skeletons side by side over six frames).
+#
+# Models: models/ (core + topology modules, see models/README.md). Outputs: build-demo/demo/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install_deps.sh
 cmake -S . -B build-demo -DCMAKE_BUILD_TYPE=Release -DUPE_BUILD_TESTS=OFF -DUPE_BUILD_BENCHMARKS=OFF >/dev/null
-cmake --build build-demo -j"$(nproc)" --target upe_fk_mlp_demo
-build-demo/examples/upe_fk_mlp_demo tests/data/bvh/mb2010_01_01.bvh tests/data/weights/mlp_f32.upew
-build-demo/examples/upe_fk_mlp_demo tests/data/bvh/fair1_dab.bvh tests/data/weights/mlp_bf16.upew
+cmake --build build-demo -j"$(nproc)" --target upe_retarget
+if ! ls models/core*.upew >/dev/null 2>&1; then
+  echo "demo: models/ has no core file yet (training/train_all.sh exports it; see models/README.md)" >&2
+  exit 1
+fi
+out=build-demo/demo
+mkdir -p "$out"
+src=examples/data/cmu_mb_walk_02_01.bvh
+bin=build-demo/examples/upe-retarget
+# Frame 0 of the take is a synthetic T-pose: start at 1; every 4th frame = 30 Hz.
+echo "== 1. $src -> CesiumMan (glTF)"
+"$bin" "$src" --start 1 --step 4 --to tests/data/gltf/CesiumMan.glb --map-file examples/data/CesiumMan.map \
+  -o "$out/walk_on_cesiumman.glb" --sheet "$out/walk_on_cesiumman.png"
+echo
+echo "== 2. $src -> m21 (BVH)"
+"$bin" "$src" --start 1 --step 4 --to tests/data/bvh/m21_walk.bvh \
+  -o "$out/walk_on_m21.bvh" --sheet "$out/walk_on_m21.png"
+echo
+echo "contact sheets: $out/walk_on_cesiumman.png $out/walk_on_m21.png"

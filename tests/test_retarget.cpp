@@ -131,10 +131,8 @@ TEST_CASE("retarget: normalisation matches normalise.py on hand-made poses") {
 
 TEST_CASE("retarget: golden files, every stage (fp32 and 16-bit weights)") {
   const std::vector<std::string> files = golden_files();
-  if (files.empty()) {
-    MESSAGE("no *_golden.upew found (set UPE_MODELS_DIR or ship models/): golden stages not checked");
-    return;
-  }
+  // The shipped models/ carry a golden file per module: none found is a failure, not a skip.
+  REQUIRE_MESSAGE(files.size() >= 5, "expected the shipped *_golden.upew in models/ (or UPE_MODELS_DIR)");
   for (const std::string& path : files) {
     CAPTURE(path);
     Golden g;
@@ -306,10 +304,7 @@ TEST_CASE("retarget: golden files, every stage (fp32 and 16-bit weights)") {
 
 TEST_CASE("retarget: module pairing, batch == single, root scaling, no allocation per frame") {
   const std::vector<std::string> files = golden_files();
-  if (files.empty()) {
-    MESSAGE("no models found: pipeline tests skipped");
-    return;
-  }
+  REQUIRE_MESSAGE(!files.empty(), "expected the shipped models in models/ (or UPE_MODELS_DIR)");
   Golden g;
   REQUIRE(upe::read_file_bytes(files[0].c_str(), g.bytes).is_ok());
   REQUIRE(upe::WeightsFile::parse(g.bytes, g.file).is_ok());

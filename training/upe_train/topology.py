@@ -19,7 +19,10 @@ Loss (positions in centimetres, mean squared over joints and coordinates):
   L_from = |g(A) - Q|^2
   L_ik   = |FK(r(Q', o'), o') - Q'|^2 + lambda_rot |r6 - r6_gt|^2
            (o' = offsets with bone-length variation: global x[0.85, 1.15] and
-            per-bone x[0.9, 1.1]; Q' = FK(R_gt, o'), the same motion re-proportioned)
+            per-bone x[0.9, 1.1]; Q' = FK(R', o'), R' = the captured rotations, for
+            half the batch mixed across frames per joint and perturbed by ~12 deg
+            (augment_rotations), re-faced to the canonical facing: the takes of most
+            conventions are under a minute, far too few poses for r alone)
   L_ae   = |g(core(f(Q))) - Q|^2        core = d_p(z, d_o(z_o)) of the frozen core
            (on every ``ae_every``-th step: the core pass costs more than f, g and r together)
 Each part is trainable alone (``parts``), so a new skeleton never touches the core
@@ -313,6 +316,46 @@ def augment_bone_lengths(off: torch.Tensor, gen: torch.Generator, amount: float 
     return off * g * pb
 
 
+def _axis_angle_matrix(v: torch.Tensor) -> torch.Tensor:
+    """Rodrigues: rotation vectors [..., 3] -> matrices [..., 3, 3]."""
+    th = v.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    k = v / th
+    K = torch.zeros(v.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -k[..., 2], k[..., 1], -k[..., 0]
+    K = K - K.transpose(-1, -2)
+    s, c = torch.sin(th)[..., None], torch.cos(th)[..., None]
+    return torch.eye(3) + s * K + (1 - c) * (K @ K)
+
+
+def augment_rotations(R: torch.Tensor, gen: torch.Generator, is_end: torch.Tensor, frac: float = 0.5,
+                      mix: float = 0.3, noise_deg: float = 12.0) -> torch.Tensor:
+    """New poses for IK training (the captured takes are short): for a fraction of the
+    batch, each joint's local rotation is taken from another frame of the batch with
+    probability ``mix`` and perturbed by a random rotation (N(0, noise_deg) per axis).
+    End Sites stay identity. The caller re-normalises the facing."""
+    B, J = R.shape[:2]
+    sel = torch.rand(B, 1, generator=gen) < frac
+    other = torch.randint(0, B, (B, J), generator=gen)
+    take = (torch.rand(B, J, generator=gen) < mix) & sel
+    Rm = torch.where(take[..., None, None], R[other, torch.arange(J)[None]], R)
+    v = torch.randn(B, J, 3, generator=gen) * (noise_deg * np.pi / 180)
+    v = v * (sel & ~is_end[None])[..., None]
+    return _axis_angle_matrix(v) @ Rm
+
+
+def refacing(R: torch.Tensor, Q: torch.Tensor, lhip: int, rhip: int):
+    """Rotates poses (root rotation R[:, 0] and joints Q) about +Y into the canonical
+    facing (normalise.py): hips' axis along +X."""
+    a = Q[:, lhip] - Q[:, rhip]
+    th = torch.atan2(-a[:, 2], a[:, 0])
+    c, s = torch.cos(-th), torch.sin(-th)
+    Ry = torch.zeros(Q.shape[0], 3, 3)
+    Ry[:, 0, 0], Ry[:, 0, 2], Ry[:, 1, 1], Ry[:, 2, 0], Ry[:, 2, 2] = c, s, 1, -s, c
+    R = R.clone()
+    R[:, 0] = Ry @ R[:, 0]
+    return R, torch.einsum("bij,bnj->bni", Ry, Q)
+
+
 def topology_stats(data: TopoData, gen: torch.Generator):
     Q, _, _, O = data.arrays("train")
     Qf = Q.reshape(len(Q), -1)
@@ -334,6 +377,7 @@ class TopoConfig:
     lambda_anchor: float = 1.0
     lambda_ik: float = 1.0
     lambda_rot: float = 10.0
+    pose_aug: float = 0.5  # fraction of each IK batch with mixed / perturbed rotations (augment_rotations)
     lambda_ae: float = 0.5
     ae_every: int = 4  # L_ae (a pass through the 2.8M-parameter core) on every n-th step only
     parts: str = "f,g,ik"  # any of f, g, ik ("f,g" trains f and g with L_to, L_from, L_ae)
@@ -365,7 +409,7 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
             params += list(net.parameters())
     opt = torch.optim.Adam(params, lr=cfg.lr)
     Q, A, R, O = (torch.from_numpy(x) for x in data.arrays("train"))
-    R6 = torch.from_numpy(matrix_to_6d(R.numpy()).astype(np.float32))
+    is_end = torch.tensor([n.endswith("_end") for n in data.names])
     hist = {"loss": [], "seconds": 0.0}
     t0 = time.time()
     steps, step, sched, bar = cfg.steps, 0, None, None
@@ -385,7 +429,7 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
             for gr in opt.param_groups:
                 gr["lr"] = cfg.lr * (0.03 + 0.97 * 0.5 * (1 + np.cos(np.pi * frac)))
         idx = torch.randint(0, Q.shape[0], (min(cfg.batch, Q.shape[0]),), generator=gen)
-        q, a, rr, o, r6 = Q[idx], A[idx], R[idx], O[idx], R6[idx]
+        q, a, rr, o = Q[idx], A[idx], R[idx], O[idx]
         loss = torch.zeros(())
         if "f" in parts:
             loss = loss + cfg.lambda_anchor * cm2 * ((model.to_anchor(q) - a) ** 2).mean()
@@ -398,7 +442,12 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
             o2 = augment_bone_lengths(o, gen)
             half = o.shape[0] // 2  # half the batch keeps the captured proportions
             o2[:half] = o[:half]
+            if cfg.pose_aug > 0:
+                rr = augment_rotations(rr, gen, is_end, frac=cfg.pose_aug)
             q2 = fk_torch(rr, o2, data.parents)
+            if cfg.pose_aug > 0:
+                rr, q2 = refacing(rr, q2, data.lhip, data.rhip)
+            r6 = rr[..., :, :2].transpose(-1, -2).reshape(rr.shape[0], rr.shape[1], 6)
             p6, _, pos = model.solve(q2, o2)
             loss = loss + cfg.lambda_ik * (cm2 * ((pos - q2) ** 2).mean() + cfg.lambda_rot * ((p6 - r6) ** 2).mean())
         opt.zero_grad()

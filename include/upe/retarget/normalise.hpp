@@ -14,6 +14,7 @@
 
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
 
 #include <glm/gtc/quaternion.hpp>
 #include <glm/vec3.hpp>
@@ -33,6 +34,10 @@ struct RootFrame {
 // One row of the root track (normalise.py): motion in the previous facing frame.
 struct RootMotion {
   float dx = 0.0f, dz = 0.0f, dtheta = 0.0f, h = 0.0f;
+  // Planted source feet (RetargetContext foot contacts, not part of the
+  // contract's track): bit 0 left ankle, 1 right ankle, 2 left toe base,
+  // 3 right toe base. 0 when contacts are off or unknown.
+  uint32_t contacts = 0;
 };
 
 [[nodiscard]] inline double wrap_angle(double a) {

@@ -34,6 +34,7 @@
 #include "upe/fk.hpp"
 #include "upe/ik/ik_refiner.hpp"
 #include "upe/motion.hpp"
+#include "upe/retarget/joint_map.hpp"
 #include "upe/retarget/model.hpp"
 #include "upe/retarget/normalise.hpp"
 #include "upe/rotation.hpp"
@@ -53,6 +54,30 @@ struct RetargetOptions {
   // module it is target root_height / source root_height unless this is > 0.
   float root_scale = 0.0f;
   bool measure_timing = false;  // fill RetargetContext::timing() (steady_clock, microseconds)
+  // Run the per-skeleton networks at the module's own size: a character of the
+  // module's topology but another overall size (root height ratio k to the
+  // module's topology.root_height_m) has its normalised pose divided by k before
+  // f, its anchor offsets and IK offsets divided by k, and g's joints multiplied
+  // by k, so the networks see the sizes they were trained on (proportions other
+  // than size still reach the decoder). k = 1 for the module's own SKEL.
+  bool normalise_size = true;
+  // Foot contacts. The feet (ankles and toe bases) of both skeletons are found
+  // by name (joint_map.hpp); a side without them gets no contacts. encode
+  // marks a source foot joint planted (RootMotion::contacts) while it is within
+  // contact_height of the lowest height it has had in the clip and moves
+  // slower than contact_speed horizontally (both x the source's size relative
+  // to its module); decode (with the refiner on) pins a planted target foot
+  // where it was when the contact began (the refiner's target for that joint)
+  // and eases it back onto the network's prediction over
+  // contact_release_frames after the contact ends. With ik_weights empty the
+  // feet get weight foot_weight in the refiner (other joints 1).
+  bool foot_contacts = true;
+  float contact_height = 0.04f;    // metres
+  float contact_speed = 0.35f;     // metres per second
+  double frame_time = 1.0 / 30.0;  // seconds per frame of the clip (for the speed)
+  int contact_release_frames = 6;
+  float contact_leash = 0.3f;  // x the target's root height: furthest a pin pulls a foot from the prediction
+  float foot_weight = 10.0f;
 };
 
 // Microseconds of the last call, summed over the batch.
@@ -84,6 +109,11 @@ class RetargetContext {
                              "module '%s' was trained against core 0x%016llx, the core is 0x%016llx", m->name().c_str(),
                              static_cast<unsigned long long>(m->core_id()),
                              static_cast<unsigned long long>(core.core_id()));
+    if (options.foot_contacts &&
+        (!(options.frame_time > 0.0) || options.contact_release_frames < 0 || !(options.foot_weight > 0.0f)))
+      return Status::error(ErrorCode::invalid_argument,
+                           "RetargetContext: foot contacts need frame_time > 0, contact_release_frames >= 0 and "
+                           "foot_weight > 0");
     RetargetContext c;
     c.core_ = &core;
     c.src_ = source;
@@ -103,6 +133,11 @@ class RetargetContext {
       c.q_src_.resize(B * 3 * c.js_);
       c.src_prev_.resize(B);
       c.src_started_.assign(B, 0);
+      if (options.foot_contacts) {
+        find_feet(c.src_skel_, c.src_feet_);
+        c.src_foot_prev_.assign(B * kFeet, glm::vec3(0.0f));
+        c.src_foot_floor_.assign(B * kFeet, 0.0f);
+      }
     }
     c.anchor_.resize(B * kAnchorPose);
     c.motion_rows_.resize(B);
@@ -124,27 +159,6 @@ class RetargetContext {
       c.prev_solution_.resize(B * c.jt_);
       c.tgt_frame_.resize(B);
       c.tgt_started_.assign(B, 0);
-      c.ik_offsets_.resize(3 * c.jt_);
-      for (std::size_t j = 0; j < c.jt_; ++j)
-        for (int k = 0; k < 3; ++k) c.ik_offsets_[3 * j + k] = j == 0 ? 0.0f : c.tgt_skel_.rest_translations[j][k];
-      IkSettings ik = options.ik;
-      ik.solve_root_translation = false;
-      UPE_TRY(IkRefiner::create(c.tgt_skel_, ik, options.ik_weights, options.ik_limits, c.refiner_));
-      UPE_TRY(IkContext::create(c.refiner_, c.ik_ctx_));
-      // Target proportions -> offset_proj, once.
-      std::vector<float> offsets(target->anchor_offsets().begin(), target->anchor_offsets().end());
-      if (!target_anchor_offsets.empty()) {
-        if (target_anchor_offsets.size() != static_cast<std::size_t>(kAnchorPose))
-          return Status::error(ErrorCode::size_mismatch,
-                               "RetargetContext: target anchor offsets hold %zu floats, need %d",
-                               target_anchor_offsets.size(), kAnchorPose);
-        offsets.assign(target_anchor_offsets.begin(), target_anchor_offsets.end());
-      }
-      c.proj_target_.resize(static_cast<std::size_t>(core.proj_dim()));
-      MlpContext tmp;
-      UPE_TRY(MlpContext::create_for_width(core.max_padded_width(), 1, tmp));
-      std::vector<float> scratch(static_cast<std::size_t>(kAnchorPose));
-      UPE_TRY(core.offset_proj().run(tmp, offsets, c.proj_target_, scratch));
       // Root heights of the characters themselves (the module's value for its own SKEL).
       const float th =
           target_skeleton != nullptr ? rest_root_height(c.tgt_skel_, target->root()) : target->root_height();
@@ -152,6 +166,48 @@ class RetargetContext {
                        : source_skeleton != nullptr ? rest_root_height(c.src_skel_, source->root())
                                                     : source->root_height();
       c.root_scale_ = options.root_scale > 0.0f ? options.root_scale : (sh > 0.0f && th > 0.0f) ? th / sh : 1.0f;
+      c.target_root_height_ = th;
+      c.tgt_size_ = options.normalise_size && th > 0.0f ? th / target->root_height() : 1.0f;
+      const float inv = 1.0f / c.tgt_size_;
+      c.ik_offsets_.resize(3 * c.jt_);
+      for (std::size_t j = 0; j < c.jt_; ++j)
+        for (int k = 0; k < 3; ++k)
+          c.ik_offsets_[3 * j + k] = j == 0 ? 0.0f : c.tgt_skel_.rest_translations[j][k] * inv;
+      IkSettings ik = options.ik;
+      ik.solve_root_translation = false;
+      std::vector<float> weights = options.ik_weights;
+      if (options.foot_contacts) {
+        find_feet(c.tgt_skel_, c.tgt_feet_);
+        c.lock_state_.assign(B * kFeet, FootLock());
+        if (weights.empty()) {
+          weights.assign(c.jt_, 1.0f);
+          for (int j : c.tgt_feet_)
+            if (j >= 0) weights[static_cast<std::size_t>(j)] = options.foot_weight;
+        }
+      }
+      UPE_TRY(IkRefiner::create(c.tgt_skel_, ik, weights, options.ik_limits, c.refiner_));
+      UPE_TRY(IkContext::create(c.refiner_, c.ik_ctx_));
+      // Target proportions -> offset_proj, once (at the module's size, see normalise_size).
+      std::vector<float> offsets(target->anchor_offsets().begin(), target->anchor_offsets().end());
+      if (!target_anchor_offsets.empty()) {
+        if (target_anchor_offsets.size() != static_cast<std::size_t>(kAnchorPose))
+          return Status::error(ErrorCode::size_mismatch,
+                               "RetargetContext: target anchor offsets hold %zu floats, need %d",
+                               target_anchor_offsets.size(), kAnchorPose);
+        offsets.assign(target_anchor_offsets.begin(), target_anchor_offsets.end());
+        for (float& v : offsets) v *= inv;
+      }
+      c.proj_target_.resize(static_cast<std::size_t>(core.proj_dim()));
+      MlpContext tmp;
+      UPE_TRY(MlpContext::create_for_width(core.max_padded_width(), 1, tmp));
+      std::vector<float> scratch(static_cast<std::size_t>(kAnchorPose));
+      UPE_TRY(core.offset_proj().run(tmp, offsets, c.proj_target_, scratch));
+    }
+    if (source != nullptr) {
+      c.source_root_height_ =
+          source_skeleton != nullptr ? rest_root_height(c.src_skel_, source->root()) : source->root_height();
+      c.src_size_ =
+          options.normalise_size && c.source_root_height_ > 0.0f ? c.source_root_height_ / source->root_height() : 1.0f;
     }
     c.scratch_.resize(B * in_scratch);
     UPE_TRY(MlpContext::create_for_width(width, max_batch, c.mlp_));
@@ -162,6 +218,22 @@ class RetargetContext {
   [[nodiscard]] int max_batch() const { return max_batch_; }
   [[nodiscard]] int latent_size() const { return core_ != nullptr ? core_->latent_size() : 0; }
   [[nodiscard]] float root_scale() const { return root_scale_; }
+  // Root motion scale for decode (> 0): e.g. target_root_height() / the root
+  // height a latent sequence was encoded at (decode-only contexts).
+  [[nodiscard]] Status set_root_scale(float s) {
+    if (!(s > 0.0f) || !std::isfinite(s))
+      return Status::error(ErrorCode::invalid_argument, "set_root_scale: %g is not a positive finite scale",
+                           static_cast<double>(s));
+    root_scale_ = s;
+    return Status::ok();
+  }
+  // Rest root heights (metres, root above the lowest rest joint) of the
+  // characters given to create() (0 when the context has no such module).
+  [[nodiscard]] float source_root_height() const { return source_root_height_; }
+  [[nodiscard]] float target_root_height() const { return target_root_height_; }
+  [[nodiscard]] bool has_source() const { return src_ != nullptr; }
+  [[nodiscard]] bool has_target() const { return tgt_ != nullptr; }
+  [[nodiscard]] const CoreModel* core() const { return core_; }
   [[nodiscard]] const Skeleton& source_skeleton() const { return src_skel_; }
   [[nodiscard]] const Skeleton& target_skeleton() const { return tgt_skel_; }
   [[nodiscard]] const RetargetTiming& timing() const { return timing_; }
@@ -240,28 +312,14 @@ class RetargetContext {
     t = now();
     UPE_TRY(tgt_->g().run(mlp_, Span<const float>(anchor_.data(), B * kAnchorPose),
                           Span<float>(q_tgt_.data(), B * 3 * jt_), scratch_, batch));
+    if (tgt_size_ != 1.0f)
+      for (std::size_t i = 0; i < B * 3 * jt_; ++i) q_tgt_[i] *= tgt_size_;
     timing_.g += since(t);
     t = now();
     UPE_TRY(run_ik_net(batch));
     timing_.ik_net += since(t);
-    // Rotations, refiner, root: per character.
+    // Root frame, contacts, rotations, refiner: per character.
     for (std::size_t b = 0; b < B; ++b) {
-      t = now();
-      glm::quat* R = local_rotations.data() + b * jt_;
-      rotations_from_6d(r6_.data() + b * 6 * jt_, R);
-      const float* q = q_tgt_.data() + b * 3 * jt_;
-      glm::vec3 root0(0.0f);
-      if (tgt_->root() != 0) root0 = glm::vec3(q[0], q[1], q[2]);
-      if (options_.refine) {
-        for (std::size_t j = 0; j < jt_; ++j) targets_[j] = glm::vec3(q[3 * j], q[3 * j + 1], q[3 * j + 2]);
-        if (options_.warm_start && tgt_started_[b])
-          for (std::size_t j = 0; j < jt_; ++j) R[j] = prev_solution_[b * jt_ + j];
-        IkResult res;
-        UPE_TRY(refiner_.run(ik_ctx_, targets_, Span<glm::quat>(R, jt_), root0, &res));
-        if (b < kMaxResults) ik_results_[b] = res;
-        for (std::size_t j = 0; j < jt_; ++j) prev_solution_[b * jt_ + j] = R[j];
-      }
-      timing_.refine += since(t);
       t = now();
       // Root motion, scaled, in the target's track.
       RootMotion m = motion[b];
@@ -273,11 +331,32 @@ class RetargetContext {
         RootFrame s = starts.empty() ? RootFrame() : starts[b];
         s.root *= static_cast<double>(root_scale_);
         f = advance_root(s, m, true);
-        tgt_started_[b] = 1;
+        if (!lock_state_.empty())
+          for (std::size_t k = 0; k < kFeet; ++k) lock_state_[b * kFeet + k] = FootLock();
       } else {
         f = advance_root(tgt_frame_[b], m, false);
       }
       tgt_frame_[b] = f;
+      timing_.root += since(t);
+      t = now();
+      glm::quat* R = local_rotations.data() + b * jt_;
+      rotations_from_6d(r6_.data() + b * 6 * jt_, R);
+      const float* q = q_tgt_.data() + b * 3 * jt_;
+      glm::vec3 root0(0.0f);
+      if (tgt_->root() != 0) root0 = glm::vec3(q[0], q[1], q[2]);
+      if (options_.refine) {
+        for (std::size_t j = 0; j < jt_; ++j) targets_[j] = glm::vec3(q[3 * j], q[3 * j + 1], q[3 * j + 2]);
+        if (!lock_state_.empty()) apply_foot_locks(b, f, m.contacts);
+        if (options_.warm_start && tgt_started_[b])
+          for (std::size_t j = 0; j < jt_; ++j) R[j] = prev_solution_[b * jt_ + j];
+        IkResult res;
+        UPE_TRY(refiner_.run(ik_ctx_, targets_, Span<glm::quat>(R, jt_), root0, &res));
+        if (b < kMaxResults) ik_results_[b] = res;
+        for (std::size_t j = 0; j < jt_; ++j) prev_solution_[b * jt_ + j] = R[j];
+      }
+      tgt_started_[b] = 1;
+      timing_.refine += since(t);
+      t = now();
       // Joint 0: the root joint r sits at the track's root position.
       glm::vec3 joint0_normalised = root0;
       if (tgt_->root() != 0) {
@@ -394,6 +473,7 @@ class RetargetContext {
       UPE_TRY(normalise_pose(world.subspan(b * js_, js_), src_->root(), src_->left_hip(), src_->right_hip(),
                              Span<float>(q_src_.data() + b * 3 * js_, 3 * js_), fr));
       motion[b] = root_motion(src_started_[b] ? &src_prev_[b] : nullptr, fr);
+      if (options_.foot_contacts) motion[b].contacts = detect_contacts(world.subspan(b * js_, js_), b);
       src_prev_[b] = fr;
       src_started_[b] = 1;
       if (!frames.empty()) frames[b] = fr;
@@ -403,6 +483,8 @@ class RetargetContext {
       timing_.fk_normalise += tn;
     else
       timing_.fk_normalise = tn;
+    if (src_size_ != 1.0f)
+      for (std::size_t i = 0; i < B * 3 * js_; ++i) q_src_[i] /= src_size_;
     t = now();
     UPE_TRY(src_->f().run(mlp_, Span<const float>(q_src_.data(), B * 3 * js_),
                           Span<float>(anchor_.data(), B * kAnchorPose), scratch_, batch));
@@ -418,11 +500,92 @@ class RetargetContext {
     for (std::size_t b = 0; b < B; ++b) {
       float* row = ik_in_.data() + b * 6 * jt_;
       const float* q = q_tgt_.data() + b * 3 * jt_;
-      for (std::size_t i = 0; i < 3 * jt_; ++i) row[i] = q[i];
+      const float inv = 1.0f / tgt_size_;
+      for (std::size_t i = 0; i < 3 * jt_; ++i) row[i] = q[i] * inv;
       for (std::size_t i = 0; i < 3 * jt_; ++i) row[3 * jt_ + i] = ik_offsets_[i];
     }
     return tgt_->ik().run(mlp_, Span<const float>(ik_in_.data(), B * 6 * jt_), Span<float>(r6_.data(), B * 6 * jt_),
                           scratch_, batch);
+  }
+
+  static constexpr std::size_t kFeet = 4;  // left/right ankle, left/right toe base (anchor 7, 8, 10, 11)
+  struct FootLock {
+    bool locked = false;
+    int release_left = 0;
+    glm::vec3 pos{0.0f}, offset{0.0f};
+  };
+
+  static void find_feet(const Skeleton& s, int (&feet)[kFeet]) {
+    JointMap m;
+    for (int& f : feet) f = -1;
+    if (!map_joints_by_name(s, {}, m).is_ok()) return;
+    const int anchor[kFeet] = {7, 8, 10, 11};
+    for (std::size_t k = 0; k < kFeet; ++k) feet[k] = m.joint[anchor[k]];
+  }
+
+  // Source side: planted-foot bits of character b this frame (world joints of b).
+  [[nodiscard]] uint32_t detect_contacts(Span<const glm::vec3> world, std::size_t b) {
+    uint32_t bits = 0;
+    const float h = options_.contact_height * src_size_;
+    const double v = static_cast<double>(options_.contact_speed * src_size_);
+    for (std::size_t k = 0; k < kFeet; ++k) {
+      const int j = src_feet_[k];
+      if (j < 0) continue;
+      const glm::vec3 p = world[static_cast<std::size_t>(j)];
+      glm::vec3& prev = src_foot_prev_[b * kFeet + k];
+      float& floor = src_foot_floor_[b * kFeet + k];
+      if (!src_started_[b]) {
+        prev = p;
+        floor = p.y;
+      }
+      floor = std::min(floor, p.y);
+      const double speed = std::hypot(double(p.x - prev.x), double(p.z - prev.z)) / options_.frame_time;
+      if (p.y - floor < h && speed < v) bits |= 1u << k;
+      prev = p;
+    }
+    return bits;
+  }
+
+  // Target side: moves the refiner targets of planted feet onto their locks.
+  // targets_ hold the normalised-frame targets of character b, f its root frame.
+  void apply_foot_locks(std::size_t b, const RootFrame& f, uint32_t bits) {
+    const glm::vec3 shift = tgt_->root() != 0 ? targets_[static_cast<std::size_t>(tgt_->root())] : glm::vec3(0.0f);
+    const int n = options_.contact_release_frames;
+    for (std::size_t k = 0; k < kFeet; ++k) {
+      const int j = tgt_feet_[k];
+      if (j < 0) continue;
+      FootLock& L = lock_state_[b * kFeet + k];
+      const glm::vec3 predicted = denormalise_point(f, targets_[static_cast<std::size_t>(j)] - shift);
+      glm::vec3 want = predicted;
+      if (bits & (1u << k)) {
+        if (!L.locked) {
+          // Start where the foot is now (including a release still easing out).
+          L.pos =
+              predicted + (L.release_left > 0 ? L.offset * (float(L.release_left) / float(n + 1)) : glm::vec3(0.0f));
+          L.locked = true;
+        }
+        L.release_left = 0;
+        // A leash: the pin never pulls the foot further than contact_leash x the
+        // root height from the prediction (it is dragged along instead), so an
+        // unreachable pin cannot wreck the leg.
+        const float leash = options_.contact_leash * target_root_height_;
+        const glm::vec3 d = L.pos - predicted;
+        const float dl = glm::length(d);
+        if (dl > leash) L.pos = predicted + d * (leash / dl);
+        want = L.pos;
+      } else {
+        if (L.locked) {
+          L.locked = false;
+          L.offset = L.pos - predicted;
+          L.release_left = n;
+        }
+        if (L.release_left > 0) {
+          want = predicted + L.offset * (float(L.release_left) / float(n + 1));
+          --L.release_left;
+        }
+      }
+      targets_[static_cast<std::size_t>(j)] = glm::vec3(rotate_y(-f.theta, glm::dvec3(want) - f.root)) + shift;
+    }
   }
 
   void rotations_from_6d(const float* r6, glm::quat* R) const {
@@ -438,6 +601,12 @@ class RetargetContext {
   Skeleton src_skel_, tgt_skel_;
   std::size_t js_ = 0, jt_ = 0;
   float root_scale_ = 1.0f;
+  float source_root_height_ = 0.0f, target_root_height_ = 0.0f;
+  float src_size_ = 1.0f, tgt_size_ = 1.0f;  // character size / module size (normalise_size)
+  int src_feet_[kFeet] = {-1, -1, -1, -1}, tgt_feet_[kFeet] = {-1, -1, -1, -1};
+  std::vector<glm::vec3> src_foot_prev_;
+  std::vector<float> src_foot_floor_;
+  std::vector<FootLock> lock_state_;
   MlpContext mlp_;
   std::vector<float> scratch_, q_src_, anchor_, latent_, dec_in_, q_tgt_, ik_in_, r6_, ik_offsets_, proj_target_;
   std::vector<glm::vec3> src_world_, targets_, fk_pos_;
