@@ -25,7 +25,7 @@ endif()
 # upe_add_benchmark(name [ARCH "flags"] [SCALAR] [EIGEN] [TORCH])
 function(upe_add_benchmark name)
   cmake_parse_arguments(arg "SCALAR;EIGEN;TORCH" "ARCH" "" ${ARGN})
-  add_executable(${name} main.cpp common.cpp bench_mlp.cpp bench_fk.cpp bench_ik.cpp)
+  add_executable(${name} main.cpp common.cpp bench_mlp.cpp bench_fk.cpp bench_ik.cpp bench_retarget.cpp)
   target_compile_definitions(${name} PRIVATE UPE_BENCH_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
   target_link_libraries(${name} PRIVATE upe::upe benchmark::benchmark)
   # upe_internal_target reads these; function scope shadows the cache values.
