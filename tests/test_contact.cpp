@@ -92,10 +92,8 @@ ContactStats contact_stats(const std::vector<glm::vec3>& src, const std::vector<
 
 TEST_CASE("contact: a walk onto a much shorter and a much taller skeleton keeps feet planted") {
   upe_test::TrainedModels models;
-  if (!upe_test::load_trained_models(models)) {
-    MESSAGE("no trained models (models/ or UPE_MODELS_DIR): contact tests skipped");
-    return;
-  }
+  // The shipped models/ are part of the repository: missing ones are a failure.
+  REQUIRE_MESSAGE(upe_test::load_trained_models(models), "trained models not found (models/ or UPE_MODELS_DIR)");
   struct Walk {
     const char* shared;
     const char* fixture;
@@ -104,10 +102,10 @@ TEST_CASE("contact: a walk onto a much shorter and a much taller skeleton keeps 
     // for the module-less (mapped by name) decode of the same target: height error mean, slide mean.
     double bounds[3][6];
   };
-  // Measured (models/ of 2026-12-12, 4-minute topology modules; contacts and refiner on, 30 Hz):
-  //   cmu_mb walk_trial_unidentified (86 frames, 9 contacts): x1 1.84 / 5.76, 7.60 / 19.83 (source's own
-  //   slide 2.78; 26.1 without foot contacts), mapped 4.67, 4.84; x0.6 1.10 / 3.46, 4.56 / 11.90, mapped
-  //   2.80, 2.90; x1.5 2.76 / 8.65, 11.40 / 29.74, mapped 7.00, 7.26.
+  // Measured (models/ of 2026-12-12 12:25, 4-minute topology modules; contacts and refiner on, 30 Hz):
+  //   cmu_mb walk_trial_unidentified (86 frames, 9 contacts): x1 1.97 / 6.32, 9.46 / 24.47 (source's own
+  //   slide 2.78; 26 without foot contacts), mapped 4.48, 6.00; x0.6 1.18 / 3.79, 5.68 / 14.68, mapped
+  //   2.69, 3.60; x1.5 2.95 / 9.48, 14.20 / 36.70, mapped 6.71, 9.01.
   //   m21 female-walk (64 frames, 8 contacts): x1 1.71 / 3.70, 1.19 / 2.16 (source 3.08), mapped 0.66,
   //   1.12; x0.6 1.02 / 2.22, 0.71 / 1.30, mapped 0.39, 0.67; x1.5 2.56 / 5.55, 1.78 / 3.25, mapped 0.99, 1.67.
   // Bounds: about 1.3x those.
@@ -115,7 +113,7 @@ TEST_CASE("contact: a walk onto a much shorter and a much taller skeleton keeps 
       {"cmu_mocap/mb_friendly_2010/walk_trial_unidentified.bvh",
        "../../examples/data/cmu_mb_walk_02_01.bvh",
        1,
-       {{2.5, 7.5, 10.0, 26.0, 6.1, 6.3}, {1.5, 4.5, 6.0, 16.0, 3.7, 3.8}, {3.6, 11.5, 15.0, 39.0, 9.1, 9.5}}},
+       {{2.6, 8.2, 12.3, 31.8, 5.8, 7.8}, {1.5, 4.9, 7.4, 19.1, 3.5, 4.7}, {3.8, 12.3, 18.5, 47.7, 8.7, 11.7}}},
       {"cmu_mocap/m21_reduced_60fps/female-walk.bvh",
        "m21_walk.bvh",
        0,

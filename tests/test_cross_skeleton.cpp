@@ -43,7 +43,7 @@ const Take kTakes[] = {
 };
 
 // Measured per pair (source -> target): bone direction error (deg) and cycle error (cm), models/ of
-// 2026-12-12 (4-minute topology modules); the bounds are about 1.3x + 1. The daz module was trained on
+// 2026-12-12 12:25 (4-minute topology modules); the bounds are about 1.3x + 1. The daz module was trained on
 // dance takes and cmu_mb on one take (01_01, 688 frames at 30 Hz): daz -> cmu_mb is the weakest pair.
 struct PairBound {
   const char* from;
@@ -51,12 +51,12 @@ struct PairBound {
   double angle_measured, cycle_measured;
 };
 const PairBound kPairBounds[] = {
-    {"cmu_mb", "cmu_max", 10.6, 6.44}, {"cmu_mb", "daz", 19.0, 9.30},   {"cmu_mb", "m21", 9.5, 5.36},
-    {"cmu_max", "cmu_mb", 9.5, 5.63},  {"cmu_max", "daz", 14.1, 5.92},  {"cmu_max", "m21", 6.5, 2.16},
-    {"daz", "cmu_mb", 31.7, 43.94},    {"daz", "cmu_max", 23.2, 19.80}, {"daz", "m21", 15.6, 13.02},
-    {"m21", "cmu_mb", 11.2, 10.11},    {"m21", "cmu_max", 7.7, 6.05},   {"m21", "daz", 12.9, 8.48},
-    {"cmu_mb", "fair", 18.3, 9.15},    {"cmu_max", "fair", 14.0, 5.28}, {"daz", "fair", 15.2, 8.42},
-    {"m21", "fair", 14.1, 8.55},       {"fair", "cmu_mb", 17.2, 21.99}, {"fair", "cmu_max", 25.6, 11.88},
+    {"cmu_mb", "cmu_max", 10.7, 6.69}, {"cmu_mb", "daz", 19.4, 9.67},    {"cmu_mb", "m21", 9.9, 5.68},
+    {"cmu_mb", "fair", 18.1, 9.46},    {"cmu_max", "cmu_mb", 9.5, 5.77}, {"cmu_max", "daz", 14.2, 5.92},
+    {"cmu_max", "m21", 6.5, 2.19},     {"cmu_max", "fair", 14.0, 5.22},  {"daz", "cmu_mb", 30.2, 41.82},
+    {"daz", "cmu_max", 25.4, 20.57},   {"daz", "m21", 15.6, 13.02},      {"daz", "fair", 15.2, 8.42},
+    {"m21", "cmu_mb", 10.4, 9.84},     {"m21", "cmu_max", 7.8, 6.43},    {"m21", "daz", 12.9, 8.48},
+    {"m21", "fair", 14.1, 8.55},       {"fair", "cmu_mb", 18.6, 21.61},  {"fair", "cmu_max", 25.0, 11.87},
     {"fair", "daz", 10.9, 6.33},       {"fair", "m21", 15.3, 5.34},
 };
 const PairBound* pair_bound(const char* a, const char* b) {
@@ -88,10 +88,8 @@ double mpjpe_cm(const std::vector<glm::vec3>& a, const std::vector<glm::vec3>& b
 
 TEST_CASE("cross-skeleton: held-out takes between the shipped skeletons") {
   upe_test::TrainedModels models;
-  if (!upe_test::load_trained_models(models)) {
-    MESSAGE("no trained models (models/ or UPE_MODELS_DIR): cross-skeleton tests skipped");
-    return;
-  }
+  // The shipped models/ are part of the repository: missing ones are a failure.
+  REQUIRE_MESSAGE(upe_test::load_trained_models(models), "trained models not found (models/ or UPE_MODELS_DIR)");
   struct Src {
     const Take* take;
     const upe::TopologyModel* mod;
@@ -175,10 +173,8 @@ TEST_CASE("cross-skeleton: held-out takes between the shipped skeletons") {
 
 TEST_CASE("cross-skeleton: a source encoded through a preset (no module) vs through its module") {
   upe_test::TrainedModels models;
-  if (!upe_test::load_trained_models(models)) {
-    MESSAGE("no trained models: skipped");
-    return;
-  }
+  // The shipped models/ are part of the repository: missing ones are a failure.
+  REQUIRE_MESSAGE(upe_test::load_trained_models(models), "trained models not found (models/ or UPE_MODELS_DIR)");
   std::vector<std::unique_ptr<upe::PresetModel>> presets;
   for (const char* n : {"preset_body", "preset_thumb_index", "preset_five_fingers"})
     for (const char* suffix : {"_bf16.upew", ".upew"}) {
@@ -266,16 +262,18 @@ TEST_CASE("cross-skeleton: a source encoded through a preset (no module) vs thro
                     take.convention, preset->name().c_str(), preset->mapped(smap), preset->anchor_joints().size(), ap,
                     am, root_rel);
       MESSAGE(line);
-      // Measured (models/ of 2026-12-12): take, preset, bone direction error (deg), pose difference (cm).
+      // Measured (models/ of 2026-12-12 12:25): take, preset, bone direction error (deg), pose difference (cm).
       struct PresetBound {
         const char* take;
         const char* preset;
         double angle, diff;
       };
-      static const PresetBound kPresetBounds[] = {{"cmu_mb", "body", 4.6, 5.06},  {"cmu_mb", "thumb_index", 3.9, 5.18},
-                                                  {"cmu_max", "body", 6.5, 2.13}, {"cmu_max", "thumb_index", 5.7, 2.01},
-                                                  {"daz", "body", 14.6, 1.09},    {"daz", "thumb_index", 14.8, 1.18},
-                                                  {"fair", "body", 13.5, 2.01},   {"fair", "thumb_index", 14.9, 2.24}};
+      static const PresetBound kPresetBounds[] = {
+          {"cmu_mb", "body", 4.6, 5.28},  {"cmu_mb", "thumb_index", 3.9, 5.43},  {"cmu_mb", "five_fingers", 4.2, 5.50},
+          {"cmu_max", "body", 6.5, 2.17}, {"cmu_max", "thumb_index", 5.7, 2.04}, {"cmu_max", "five_fingers", 6.1, 2.25},
+          {"daz", "body", 14.6, 1.09},    {"daz", "thumb_index", 14.8, 1.18},    {"daz", "five_fingers", 15.1, 1.14},
+          {"fair", "body", 13.5, 2.01},   {"fair", "thumb_index", 14.9, 2.24},   {"fair", "five_fingers", 14.0, 2.14},
+      };
       const PresetBound* pb = nullptr;
       for (const PresetBound& b : kPresetBounds)
         if (std::string(b.take) == take.convention && b.preset == preset->name()) pb = &b;

@@ -86,10 +86,8 @@ TEST_CASE("cross-skeleton glTF: written animation reproduces upe FK (CesiumMan, 
 
 TEST_CASE("cross-skeleton glTF: a held-out walk onto CesiumMan, mapped by name") {
   upe_test::TrainedModels models;
-  if (!upe_test::load_trained_models(models)) {
-    MESSAGE("no trained models: skipped");
-    return;
-  }
+  // The shipped models/ are part of the repository: missing ones are a failure.
+  REQUIRE_MESSAGE(upe_test::load_trained_models(models), "trained models not found (models/ or UPE_MODELS_DIR)");
   upe::Skeleton ss;
   upe::Motion full;
   REQUIRE(!upe_test::load_clip("cmu_mocap/m21_reduced_60fps/female-walk.bvh", "m21_walk.bvh", ss, full).empty());

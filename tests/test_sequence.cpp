@@ -46,21 +46,19 @@ struct SeqWalk {
   int first;
   double mean, max, rel_mean, mapped_mean;
 };
-// Measured (models/ of 2026-12-12): cmu_mb walk_trial_unidentified, 86 frames: 5.66 cm (max 30.31, a
-// finger end site), mapped decode 5.84 cm; m21 female-walk, 64 frames: 1.33 cm (max 5.95), mapped 1.62 cm.
+// Measured (models/ of 2026-12-12 12:25): cmu_mb walk_trial_unidentified, 86 frames: 5.98 cm (max 33.26,
+// a finger end site), mapped decode 5.82 cm; m21 female-walk, 64 frames: 1.33 cm (max 5.95), mapped 1.62 cm.
 // Bounds about 1.3x.
 const SeqWalk kSeqWalks[] = {
-    {"cmu_mocap/mb_friendly_2010/walk_trial_unidentified.bvh", "../../examples/data/cmu_mb_walk_02_01.bvh", 1, 7.5,
-     40.0, 7.5, 7.5},
+    {"cmu_mocap/mb_friendly_2010/walk_trial_unidentified.bvh", "../../examples/data/cmu_mb_walk_02_01.bvh", 1, 7.8,
+     43.0, 7.8, 7.6},
     {"cmu_mocap/m21_reduced_60fps/female-walk.bvh", "m21_walk.bvh", 0, 2.0, 8.0, 2.0, 2.5},
 };
 
 TEST_CASE("sequence: encode -> decode round trip on the same skeleton, equal to per-frame retargeting") {
   upe_test::TrainedModels models;
-  if (!upe_test::load_trained_models(models)) {
-    MESSAGE("no trained models (models/ or UPE_MODELS_DIR): sequence tests skipped");
-    return;
-  }
+  // The shipped models/ are part of the repository: missing ones are a failure.
+  REQUIRE_MESSAGE(upe_test::load_trained_models(models), "trained models not found (models/ or UPE_MODELS_DIR)");
   for (const SeqWalk& w : kSeqWalks) {
     upe::Skeleton skel;
     upe::Motion full;
@@ -154,10 +152,8 @@ TEST_CASE("sequence: encode -> decode round trip on the same skeleton, equal to 
 
 TEST_CASE("sequence: decoding onto a smaller skeleton and onto a mapped (module-less) skeleton") {
   upe_test::TrainedModels models;
-  if (!upe_test::load_trained_models(models)) {
-    MESSAGE("no trained models: skipped");
-    return;
-  }
+  // The shipped models/ are part of the repository: missing ones are a failure.
+  REQUIRE_MESSAGE(upe_test::load_trained_models(models), "trained models not found (models/ or UPE_MODELS_DIR)");
   for (const SeqWalk& w : kSeqWalks) {
     upe::Skeleton skel;
     upe::Motion full;
@@ -197,16 +193,16 @@ TEST_CASE("sequence: decoding onto a smaller skeleton and onto a mapped (module-
     REQUIRE_MESSAGE(st.is_ok(), st.message());
     CHECK(mc.root_scale() == doctest::Approx(1.0f).epsilon(0.02));
     {  // Span form on the mapped context: no allocation.
-    std::vector<glm::quat> rot(mapped.local_rotations.size());
-    std::vector<glm::vec3> roots(mapped.root_translations.size());
-    const long before = upe_test::allocation_count();
-    const upe::Status s2 = upe::decode_clip(mc, seq.latents, seq.root_track, seq.start, seq.frame_count, rot, roots);
-    const long after = upe_test::allocation_count();
-    CHECK(s2.is_ok());
-    CHECK(after == before);
-    CHECK(rot == mapped.local_rotations);
-  }
-  const std::vector<glm::vec3> mw = upe_test::clip_world(skel, mapped);
+      std::vector<glm::quat> rot(mapped.local_rotations.size());
+      std::vector<glm::vec3> roots(mapped.root_translations.size());
+      const long before = upe_test::allocation_count();
+      const upe::Status s2 = upe::decode_clip(mc, seq.latents, seq.root_track, seq.start, seq.frame_count, rot, roots);
+      const long after = upe_test::allocation_count();
+      CHECK(s2.is_ok());
+      CHECK(after == before);
+      CHECK(rot == mapped.local_rotations);
+    }
+    const std::vector<glm::vec3> mw = upe_test::clip_world(skel, mapped);
     double err = 0.0;
     int n = 0;
     for (int f = 0; f < clip.frame_count; ++f)

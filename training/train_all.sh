@@ -1,14 +1,14 @@
 #!/bin/bash
 # Regenerates everything in models/ from ../shared/data on one CPU thread (issue 3).
 # Budgets (minutes of wall-clock training) can be overridden:
-#   CORE_MIN=25 TOPO_MIN=3 PRESET_MIN=1.5 CURVE_MIN=0.75 training/train_all.sh
+#   CORE_MIN=25 TOPO_MIN=4 PRESET_MIN=1.5 CURVE_MIN=0.75 training/train_all.sh
 # SKIP_CORE=1 reuses runs/core.pt. Timings: models/README.md.
 set -euo pipefail
 cd "$(dirname "$0")"
 T="/usr/bin/python3 ./upe-train --seed 0 --threads 1"
 D="${UPE_DATA:-../../shared/data}"
 M=../models
-CORE_MIN="${CORE_MIN:-25}"; TOPO_MIN="${TOPO_MIN:-3}"; PRESET_MIN="${PRESET_MIN:-1.5}"; CURVE_MIN="${CURVE_MIN:-0.75}"
+CORE_MIN="${CORE_MIN:-25}"; TOPO_MIN="${TOPO_MIN:-4}"; PRESET_MIN="${PRESET_MIN:-1.5}"; CURVE_MIN="${CURVE_MIN:-0.75}"
 F32_MODULES="${F32_MODULES:-}"   # f32 copies of these modules too (size budget: models/README.md)
 mkdir -p runs "$M"
 if [ "${SKIP_CORE:-0}" != 1 ]; then

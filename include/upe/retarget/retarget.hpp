@@ -300,6 +300,7 @@ class RetargetContext {
         root_translations.size() != B || (!starts.empty() && starts.size() != B))
       return Status::error(ErrorCode::size_mismatch,
                            "decode: spans do not match %d characters (latent %zu, %zu target joints)", batch, L, jt_);
+    timing_ = RetargetTiming();  // this call's (retarget() puts the encode stages back)
     auto t = now();
     for (std::size_t b = 0; b < B; ++b) {
       float* row = dec_in_.data() + b * (Z + P);
