@@ -42,14 +42,7 @@ void BM_Retarget(benchmark::State& state) {
   for (auto _ : state) {
     if (!ctx.retarget(pose, roots, out, out_roots, batch)) state.SkipWithError("retarget failed");
     benchmark::DoNotOptimize(out.data());
-    const upe::RetargetTiming& t = ctx.timing();
-    sum.fk_normalise += t.fk_normalise;
-    sum.f += t.f;
-    sum.encoder += t.encoder;
-    sum.pose_decoder += t.pose_decoder;
-    sum.g += t.g;
-    sum.ik_net += t.ik_net;
-    sum.refine += t.refine;
+    sum += ctx.timing();
     ++frames;
     for (glm::vec3& r : roots) r.z += 0.01f;
   }

@@ -93,16 +93,7 @@ bool parse_override(const std::string& line, std::pair<std::string, std::string>
 
 struct StageSum {
   upe::RetargetTiming t;
-  void add(const upe::RetargetTiming& x) {
-    t.fk_normalise += x.fk_normalise;
-    t.f += x.f;
-    t.encoder += x.encoder;
-    t.pose_decoder += x.pose_decoder;
-    t.g += x.g;
-    t.ik_net += x.ik_net;
-    t.refine += x.refine;
-    t.root += x.root;
-  }
+  void add(const upe::RetargetTiming& x) { t += x; }
 };
 
 }  // namespace

@@ -48,6 +48,7 @@
 
 #include "upe/fk.hpp"
 #include "upe/ik/ik_refiner.hpp"
+#include "upe/retarget/foot_lock.hpp"
 #include "upe/retarget/joint_map.hpp"
 #include "upe/retarget/model.hpp"
 #include "upe/retarget/normalise.hpp"
@@ -334,11 +335,6 @@ class MappedTargetContext {
  private:
   static constexpr std::size_t kMaxResults = 64;
   static constexpr std::size_t kFeet = 4;  // anchor 7, 8, 10, 11: ankles, toe bases (RootMotion::contacts bits)
-  struct FootLock {
-    bool locked = false;
-    int release_left = 0;
-    glm::vec3 pos{0.0f}, offset{0.0f};
-  };
   // targets_ are world positions here.
   void apply_foot_locks(std::size_t b, bool first, uint32_t bits) {
     static constexpr int kAnchor[kFeet] = {7, 8, 10, 11};
@@ -349,33 +345,8 @@ class MappedTargetContext {
       FootLock& L = locks_[b * kFeet + k];
       if (first) L = FootLock();
       const glm::vec3 predicted = targets_[static_cast<std::size_t>(j)];
-      glm::vec3 want = predicted;
-      if (bits & (1u << k)) {
-        if (!L.locked) {
-          L.pos =
-              predicted + (L.release_left > 0 ? L.offset * (float(L.release_left) / float(n + 1)) : glm::vec3(0.0f));
-          L.locked = true;
-        }
-        L.release_left = 0;
-        // A leash: the pin never pulls the foot further than contact_leash x the
-        // root height from the prediction (it is dragged along instead), so an
-        // unreachable pin cannot wreck the leg.
-        const float leash = options_.contact_leash * root_height_;
-        const glm::vec3 d = L.pos - predicted;
-        const float dl = glm::length(d);
-        if (dl > leash) L.pos = predicted + d * (leash / dl);
-        want = L.pos;
-      } else {
-        if (L.locked) {
-          L.locked = false;
-          L.offset = L.pos - predicted;
-          L.release_left = n;
-        }
-        if (L.release_left > 0) {
-          want = predicted + L.offset * (float(L.release_left) / float(n + 1));
-          --L.release_left;
-        }
-      }
+      const glm::vec3 want =
+          foot_lock_step(L, predicted, (bits & (1u << k)) != 0, n, options_.contact_leash * root_height_);
       targets_[static_cast<std::size_t>(j)] = want;
     }
   }

@@ -140,6 +140,15 @@ namespace detail {
                          static_cast<int>(kind.size()), kind.data());
   return Status::ok();
 }
+// A module file must have been trained against the loaded core (same core_id).
+[[nodiscard]] inline Status expect_core(const WeightsFile& f, uint64_t core_id, const char* what) {
+  if (f.core_id() != core_id)
+    return Status::error(ErrorCode::incompatible_model,
+                         "%s '%.*s' was trained against core 0x%016llx, the loaded core is 0x%016llx", what,
+                         static_cast<int>(f.skeleton_name().size()), f.skeleton_name().data(),
+                         static_cast<unsigned long long>(f.core_id()), static_cast<unsigned long long>(core_id));
+  return Status::ok();
+}
 [[nodiscard]] inline Status expect_shape(const NormalisedMlp& n, int in, int out) {
   if (n.input_size() != in || n.output_size() != out)
     return Status::error(ErrorCode::shape_mismatch, "network '%s' maps %d -> %d, the contract needs %d -> %d",
@@ -222,12 +231,7 @@ class TopologyModel {
   // Validates the pairing with `core` (core_id) as well as the file itself.
   [[nodiscard]] static Status load(const WeightsFile& f, const CoreModel& core, TopologyModel& out) {
     UPE_TRY(detail::expect_kind(f, "topology", "topology module"));
-    if (f.core_id() != core.core_id())
-      return Status::error(ErrorCode::incompatible_model,
-                           "module '%.*s' was trained against core 0x%016llx, the loaded core is 0x%016llx",
-                           static_cast<int>(f.skeleton_name().size()), f.skeleton_name().data(),
-                           static_cast<unsigned long long>(f.core_id()),
-                           static_cast<unsigned long long>(core.core_id()));
+    UPE_TRY(detail::expect_core(f, core.core_id(), "module"));
     TopologyModel t;
     t.core_id_ = f.core_id();
     t.name_ = std::string(f.skeleton_name());

@@ -42,12 +42,7 @@ class PresetModel {
  public:
   [[nodiscard]] static Status load(const WeightsFile& f, const CoreModel& core, PresetModel& out) {
     UPE_TRY(detail::expect_kind(f, "preset", "preset module"));
-    if (f.core_id() != core.core_id())
-      return Status::error(ErrorCode::incompatible_model,
-                           "preset '%.*s' was trained against core 0x%016llx, the loaded core is 0x%016llx",
-                           static_cast<int>(f.skeleton_name().size()), f.skeleton_name().data(),
-                           static_cast<unsigned long long>(f.core_id()),
-                           static_cast<unsigned long long>(core.core_id()));
+    UPE_TRY(detail::expect_core(f, core.core_id(), "preset"));
     PresetModel p;
     p.name_ = std::string(f.skeleton_name());
     p.core_id_ = f.core_id();

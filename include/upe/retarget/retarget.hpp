@@ -34,6 +34,7 @@
 #include "upe/fk.hpp"
 #include "upe/ik/ik_refiner.hpp"
 #include "upe/motion.hpp"
+#include "upe/retarget/foot_lock.hpp"
 #include "upe/retarget/joint_map.hpp"
 #include "upe/retarget/model.hpp"
 #include "upe/retarget/normalise.hpp"
@@ -84,6 +85,17 @@ struct RetargetOptions {
 struct RetargetTiming {
   double fk_normalise = 0, f = 0, encoder = 0, pose_decoder = 0, g = 0, ik_net = 0, refine = 0, root = 0;
   [[nodiscard]] double total() const { return fk_normalise + f + encoder + pose_decoder + g + ik_net + refine + root; }
+  RetargetTiming& operator+=(const RetargetTiming& o) {
+    fk_normalise += o.fk_normalise;
+    f += o.f;
+    encoder += o.encoder;
+    pose_decoder += o.pose_decoder;
+    g += o.g;
+    ik_net += o.ik_net;
+    refine += o.refine;
+    root += o.root;
+    return *this;
+  }
 };
 
 class RetargetContext {
@@ -510,11 +522,6 @@ class RetargetContext {
   }
 
   static constexpr std::size_t kFeet = 4;  // left/right ankle, left/right toe base (anchor 7, 8, 10, 11)
-  struct FootLock {
-    bool locked = false;
-    int release_left = 0;
-    glm::vec3 pos{0.0f}, offset{0.0f};
-  };
 
   static void find_feet(const Skeleton& s, int (&feet)[kFeet]) {
     JointMap m;
@@ -557,34 +564,8 @@ class RetargetContext {
       if (j < 0) continue;
       FootLock& L = lock_state_[b * kFeet + k];
       const glm::vec3 predicted = denormalise_point(f, targets_[static_cast<std::size_t>(j)] - shift);
-      glm::vec3 want = predicted;
-      if (bits & (1u << k)) {
-        if (!L.locked) {
-          // Start where the foot is now (including a release still easing out).
-          L.pos =
-              predicted + (L.release_left > 0 ? L.offset * (float(L.release_left) / float(n + 1)) : glm::vec3(0.0f));
-          L.locked = true;
-        }
-        L.release_left = 0;
-        // A leash: the pin never pulls the foot further than contact_leash x the
-        // root height from the prediction (it is dragged along instead), so an
-        // unreachable pin cannot wreck the leg.
-        const float leash = options_.contact_leash * target_root_height_;
-        const glm::vec3 d = L.pos - predicted;
-        const float dl = glm::length(d);
-        if (dl > leash) L.pos = predicted + d * (leash / dl);
-        want = L.pos;
-      } else {
-        if (L.locked) {
-          L.locked = false;
-          L.offset = L.pos - predicted;
-          L.release_left = n;
-        }
-        if (L.release_left > 0) {
-          want = predicted + L.offset * (float(L.release_left) / float(n + 1));
-          --L.release_left;
-        }
-      }
+      const glm::vec3 want =
+          foot_lock_step(L, predicted, (bits & (1u << k)) != 0, n, options_.contact_leash * target_root_height_);
       targets_[static_cast<std::size_t>(j)] = glm::vec3(rotate_y(-f.theta, glm::dvec3(want) - f.root)) + shift;
     }
   }

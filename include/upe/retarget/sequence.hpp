@@ -90,16 +90,6 @@ namespace detail {
         what, frames, joints, latent, F * joints, F, F * latent, F, n_rot, n_root, n_lat, n_track);
   return Status::ok();
 }
-inline void add_timing(RetargetTiming& sum, const RetargetTiming& t) {
-  sum.fk_normalise += t.fk_normalise;
-  sum.f += t.f;
-  sum.encoder += t.encoder;
-  sum.pose_decoder += t.pose_decoder;
-  sum.g += t.g;
-  sum.ik_net += t.ik_net;
-  sum.refine += t.refine;
-  sum.root += t.root;
-}
 }  // namespace detail
 
 // frames poses of the context's source skeleton (rotations: frames * joints,
@@ -119,7 +109,7 @@ inline void add_timing(RetargetTiming& sum, const RetargetTiming& t) {
     UPE_TRY(ctx.encode(rotations.subspan(f * J, J), roots.subspan(f, 1), latents.subspan(f * L, L), track.subspan(f, 1),
                        1, Span<RootFrame>(&fr, 1)));
     if (f == 0) start = fr;
-    if (timing != nullptr) detail::add_timing(*timing, ctx.timing());
+    if (timing != nullptr) *timing += ctx.timing();
   }
   return Status::ok();
 }
@@ -140,7 +130,7 @@ inline void add_timing(RetargetTiming& sum, const RetargetTiming& t) {
     UPE_TRY(ctx.encode_positions(world.subspan(f * J, J), latents.subspan(f * L, L), track.subspan(f, 1), 1,
                                  Span<RootFrame>(&fr, 1)));
     if (f == 0) start = fr;
-    if (timing != nullptr) detail::add_timing(*timing, ctx.timing());
+    if (timing != nullptr) *timing += ctx.timing();
   }
   return Status::ok();
 }
@@ -161,7 +151,7 @@ template <class Ctx>
   for (std::size_t f = 0; f < static_cast<std::size_t>(frames); ++f) {
     UPE_TRY(ctx.decode(latents.subspan(f * L, L), track.subspan(f, 1), rotations.subspan(f * J, J), roots.subspan(f, 1),
                        1, f == 0 ? Span<const RootFrame>(&start, 1) : Span<const RootFrame>()));
-    if (timing != nullptr) detail::add_timing(*timing, ctx.timing());
+    if (timing != nullptr) *timing += ctx.timing();
   }
   return Status::ok();
 }

@@ -1,0 +1,50 @@
+// Foot contact pinning shared by the module and the module-less (mapped)
+// target paths: while the source foot is planted the target foot stays where
+// it landed; after lift-off it eases back onto the prediction over a few frames.
+#pragma once
+
+#include <glm/geometric.hpp>
+#include <glm/vec3.hpp>
+
+namespace upe {
+
+struct FootLock {
+  bool locked = false;
+  int release_left = 0;    // frames of easing left after lift-off
+  glm::vec3 pos{0.0f};     // where the foot is pinned (world)
+  glm::vec3 offset{0.0f};  // pin - prediction at lift-off, eased out
+};
+
+// Where the foot goes this frame. `leash`: the pin never pulls the foot
+// further than this from the prediction (it is dragged along instead), so an
+// unreachable pin cannot wreck the leg.
+[[nodiscard]] inline glm::vec3 foot_lock_step(FootLock& lock, const glm::vec3& predicted, bool planted,
+                                              int release_frames, float leash) {
+  const float ease = 1.0f / float(release_frames + 1);
+  if (planted) {
+    if (!lock.locked) {
+      // Start where the foot is now (including a release still easing out).
+      lock.pos =
+          predicted + (lock.release_left > 0 ? lock.offset * (float(lock.release_left) * ease) : glm::vec3(0.0f));
+      lock.locked = true;
+    }
+    lock.release_left = 0;
+    const glm::vec3 d = lock.pos - predicted;
+    const float dl = glm::length(d);
+    if (dl > leash) lock.pos = predicted + d * (leash / dl);
+    return lock.pos;
+  }
+  if (lock.locked) {
+    lock.locked = false;
+    lock.offset = lock.pos - predicted;
+    lock.release_left = release_frames;
+  }
+  if (lock.release_left > 0) {
+    const glm::vec3 want = predicted + lock.offset * (float(lock.release_left) * ease);
+    --lock.release_left;
+    return want;
+  }
+  return predicted;
+}
+
+}  // namespace upe
