@@ -140,6 +140,17 @@ namespace detail {
                          static_cast<int>(kind.size()), kind.data());
   return Status::ok();
 }
+// Reads and validates a weights file, then hands it to `load(file, args...)`.
+// The bytes only live for the call: the models copy what they keep (packed weights).
+template <class LoadFn>
+[[nodiscard]] inline Status load_from_file(const char* path, LoadFn&& load) {
+  std::vector<uint8_t> bytes;
+  UPE_TRY(read_file_bytes(path, bytes));
+  WeightsFile f;
+  UPE_TRY(WeightsFile::parse(bytes, f));
+  return load(f);
+}
+
 // A module file must have been trained against the loaded core (same core_id).
 [[nodiscard]] inline Status expect_core(const WeightsFile& f, uint64_t core_id, const char* what) {
   if (f.core_id() != core_id)
@@ -193,11 +204,7 @@ class CoreModel {
     return Status::ok();
   }
   [[nodiscard]] static Status load_file(const char* path, CoreModel& out) {
-    std::vector<uint8_t> bytes;
-    UPE_TRY(read_file_bytes(path, bytes));
-    WeightsFile f;
-    UPE_TRY(WeightsFile::parse(bytes, f));
-    return load(f, out);
+    return detail::load_from_file(path, [&](const WeightsFile& f) { return load(f, out); });
   }
 
   [[nodiscard]] uint64_t core_id() const { return core_id_; }
@@ -274,11 +281,7 @@ class TopologyModel {
     return Status::ok();
   }
   [[nodiscard]] static Status load_file(const char* path, const CoreModel& core, TopologyModel& out) {
-    std::vector<uint8_t> bytes;
-    UPE_TRY(read_file_bytes(path, bytes));
-    WeightsFile f;
-    UPE_TRY(WeightsFile::parse(bytes, f));
-    return load(f, core, out);
+    return detail::load_from_file(path, [&](const WeightsFile& f) { return load(f, core, out); });
   }
 
   [[nodiscard]] const std::string& name() const { return name_; }

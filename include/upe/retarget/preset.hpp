@@ -74,11 +74,7 @@ class PresetModel {
     return Status::ok();
   }
   [[nodiscard]] static Status load_file(const char* path, const CoreModel& core, PresetModel& out) {
-    std::vector<uint8_t> bytes;
-    UPE_TRY(read_file_bytes(path, bytes));
-    WeightsFile f;
-    UPE_TRY(WeightsFile::parse(bytes, f));
-    return load(f, core, out);
+    return detail::load_from_file(path, [&](const WeightsFile& f) { return load(f, core, out); });
   }
   [[nodiscard]] const std::string& name() const { return name_; }
   [[nodiscard]] uint64_t core_id() const { return core_id_; }
