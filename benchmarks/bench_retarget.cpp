@@ -5,6 +5,7 @@
 // wall time: on a loaded machine they exceed the CPU time Google Benchmark reports).
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <string>
 #include <vector>
 
@@ -39,11 +40,16 @@ void BM_Retarget(benchmark::State& state) {
     pose[i] = upe::quat_from_axis_angle(glm::normalize(glm::vec3(1, float(i % 3), 0.5f)), 0.05f * float(i % 7));
   upe::RetargetTiming sum;
   long frames = 0;
+  double iterations = 0, max_error = 0;
   for (auto _ : state) {
     if (!ctx.retarget(pose, roots, out, out_roots, batch)) state.SkipWithError("retarget failed");
     benchmark::DoNotOptimize(out.data());
     sum += ctx.timing();
     ++frames;
+    for (int c = 0; c < batch && c < 64; ++c) {
+      iterations += ctx.ik_result(c).iterations;
+      max_error = std::max(max_error, double(ctx.ik_result(c).max_error));
+    }
     for (glm::vec3& r : roots) r.z += 0.01f;
   }
   const double per = 1.0 / (double(frames) * double(batch));  // µs per character
@@ -56,6 +62,8 @@ void BM_Retarget(benchmark::State& state) {
   state.counters["g_us"] = sum.g * per;
   state.counters["ik_net_us"] = sum.ik_net * per;
   state.counters["refine_us"] = sum.refine * per;
+  state.counters["refine_iterations"] = iterations * per;
+  state.counters["refine_max_error_mm"] = max_error * 1e3;
 }
 
 }  // namespace

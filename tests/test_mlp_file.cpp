@@ -102,3 +102,39 @@ TEST_CASE("mlp file: a layer-shape mismatch in the file is refused") {
   upe::Mlp mlp;
   CHECK(upe::load_mlp(w.file, "mlp", mlp).code() == upe::ErrorCode::shape_mismatch);
 }
+
+namespace {
+std::vector<float> run_loaded(const char* weights, const upe::WeightLoadOptions& options,
+                              upe::WeightStorage expect_storage) {
+  Loaded w, io;
+  load(weights, w);
+  load("mlp_f32_io.upew", io);
+  upe::Mlp mlp;
+  const upe::Status st = upe::load_mlp(w.file, "mlp", mlp, options);
+  REQUIRE_MESSAGE(st.is_ok(), st.message());
+  CHECK(mlp.storage() == expect_storage);
+  const std::vector<float> x = tensor(io.file, "input");
+  const int batch = static_cast<int>(x.size()) / mlp.input_size();
+  upe::MlpContext ctx;
+  REQUIRE(upe::MlpContext::create(mlp, batch, ctx).is_ok());
+  std::vector<float> y(static_cast<std::size_t>(batch * mlp.output_size()));
+  REQUIRE(mlp.run(ctx, x, y, batch).is_ok());
+  return y;
+}
+}  // namespace
+
+TEST_CASE("mlp file: weights re-encoded at load run the same numbers as the file written in that storage") {
+  using S = upe::WeightStorage;
+  const upe::WeightLoadOptions as_stored;
+  for (S s : {S::f16, S::bf16}) {
+    const char* native = s == S::f16 ? "mlp_f16.upew" : "mlp_bf16.upew";
+    CAPTURE(upe::storage_name(s));
+    // f32 file rounded here == the 16-bit file numpy rounded (round to nearest even in both).
+    const std::vector<float> rounded_here = run_loaded("mlp_f32.upew", {true, s}, s);
+    CHECK(rounded_here == run_loaded(native, as_stored, s));
+    // 16-bit widened to f32 is exact: same products, same order, same outputs.
+    CHECK(run_loaded(native, {true, S::f32}, S::f32) == run_loaded(native, as_stored, s));
+  }
+  // Asking for the storage the file already has changes nothing.
+  CHECK(run_loaded("mlp_f32.upew", {true, S::f32}, S::f32) == run_loaded("mlp_f32.upew", as_stored, S::f32));
+}

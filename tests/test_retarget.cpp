@@ -408,3 +408,31 @@ TEST_CASE("retarget: module pairing, batch == single, root scaling, no allocatio
   src[1].x = std::nanf("");
   CHECK(!batch.retarget(src, roots, out_b, root_b, 3).is_ok());
 }
+
+TEST_CASE("retarget: the f32 core and module loaded as bf16 run exactly the shipped bf16 exports") {
+  // models/core.upew + m21.upew (f32) re-encoded at load must equal
+  // core_bf16.upew + m21_bf16.upew, which the exporter rounded in numpy: the
+  // C++ and Python roundings agree bit for bit, so one f32 file can serve both.
+  const std::string dir = std::string(UPE_TEST_DATA_DIR) + "/../../models/";
+  const upe::WeightLoadOptions as_bf16{true, upe::WeightStorage::bf16};
+  upe::CoreModel core32, core16, core_conv;
+  REQUIRE(upe::CoreModel::load_file((dir + "core.upew").c_str(), core32).is_ok());
+  REQUIRE(upe::CoreModel::load_file((dir + "core_bf16.upew").c_str(), core16).is_ok());
+  REQUIRE(upe::CoreModel::load_file((dir + "core.upew").c_str(), core_conv, as_bf16).is_ok());
+  CHECK(core_conv.core_id() == core32.core_id());
+  CHECK(core_conv.encoder().storage() == upe::WeightStorage::bf16);
+  upe::TopologyModel m16, m_conv;
+  REQUIRE(upe::TopologyModel::load_file((dir + "m21_bf16.upew").c_str(), core16, m16).is_ok());
+  REQUIRE(upe::TopologyModel::load_file((dir + "m21.upew").c_str(), core_conv, m_conv, as_bf16).is_ok());
+  Golden g;
+  REQUIRE(upe::read_file_bytes((dir + "m21_golden.upew").c_str(), g.bytes).is_ok());
+  REQUIRE(upe::WeightsFile::parse(g.bytes, g.file).is_ok());
+  const int N = std::atoi(std::string(g.file.value("golden.frames")).c_str());
+  REQUIRE(N > 0);
+  const std::vector<float> anchor = g.get("golden.anchor"), joints = g.get("golden.joints");
+  CHECK(run_net(core_conv.encoder(), anchor, N) == run_net(core16.encoder(), anchor, N));
+  CHECK(run_net(m_conv.f(), joints, N) == run_net(m16.f(), joints, N));
+  CHECK(run_net(m_conv.g(), anchor, N) == run_net(m16.g(), anchor, N));
+  // And the conversion really happened: the f32 network differs from the bf16 one.
+  CHECK(run_net(core32.encoder(), anchor, N) != run_net(core16.encoder(), anchor, N));
+}

@@ -57,8 +57,10 @@ struct ActivationSpec {
                        token.data());
 }
 
-// y[b*stride + i] for i < width, b < batch. Written as plain loops so the
-// compiler vectorises relu/leaky_relu; the transcendental ones are per element.
+// y[b*stride + i] for i < width, b < batch: the scalar reference (libm per
+// element); the SIMD backends run silu, sigmoid and elu in registers
+// (kernels/activation_tiled.hpp) and call this for the rest. The comparisons
+// are written so that a NaN stays NaN (never silently becomes 0).
 inline void apply_activation(const ActivationSpec& a, float* y, int batch, int width, int stride) {
   for (int b = 0; b < batch; ++b) {
     float* row = y + static_cast<std::ptrdiff_t>(b) * stride;
@@ -66,10 +68,10 @@ inline void apply_activation(const ActivationSpec& a, float* y, int batch, int w
       case Activation::linear:
         break;
       case Activation::relu:
-        for (int i = 0; i < width; ++i) row[i] = row[i] > 0.0f ? row[i] : 0.0f;
+        for (int i = 0; i < width; ++i) row[i] = row[i] < 0.0f ? 0.0f : row[i];
         break;
       case Activation::leaky_relu:
-        for (int i = 0; i < width; ++i) row[i] = row[i] > 0.0f ? row[i] : row[i] * a.param;
+        for (int i = 0; i < width; ++i) row[i] = row[i] < 0.0f ? row[i] * a.param : row[i];
         break;
       case Activation::tanh:
         for (int i = 0; i < width; ++i) row[i] = std::tanh(row[i]);
@@ -81,7 +83,7 @@ inline void apply_activation(const ActivationSpec& a, float* y, int batch, int w
         for (int i = 0; i < width; ++i) row[i] = row[i] / (1.0f + std::exp(-row[i]));
         break;
       case Activation::elu:
-        for (int i = 0; i < width; ++i) row[i] = row[i] > 0.0f ? row[i] : a.param * std::expm1(row[i]);
+        for (int i = 0; i < width; ++i) row[i] = row[i] <= 0.0f ? a.param * std::expm1(row[i]) : row[i];
         break;
     }
   }

@@ -3,11 +3,14 @@
 // N.activations). Load time only: it allocates the packed weights.
 #pragma once
 
+#include <cstddef>
+#include <cstdint>
 #include <string_view>
 #include <vector>
 
 #include "upe/mlp/fixed_mlp.hpp"
 #include "upe/mlp/mlp.hpp"
+#include "upe/weights/half.hpp"
 #include "upe/weights/mlp_layout.hpp"
 #include "upe/weights/weights_file.hpp"
 
@@ -28,10 +31,46 @@ namespace upe {
   return Status::error(ErrorCode::bad_tensor, "dtype %u cannot hold MLP weights", static_cast<unsigned>(dtype));
 }
 
-[[nodiscard]] inline Status load_mlp(const WeightsFile& file, std::string_view net, Mlp& out) {
+// How a loader keeps the weights in memory. By default as the file stores
+// them; `convert` re-encodes them at load time: 16-bit -> f32 is exact,
+// f32 -> f16 / bf16 rounds to nearest even (what weights_format/upe_weights.py
+// writes, so an f32 file loaded as bf16 runs the same numbers as the bf16
+// export of the same network). One file then serves both the accurate and the
+// fast configuration.
+struct WeightLoadOptions {
+  bool convert = false;
+  WeightStorage storage = WeightStorage::f32;  // used when convert is true
+};
+
+namespace detail {
+// `n` weights of `from` (bit patterns for 16-bit) re-encoded as `to` into `dst`.
+inline void convert_weights(const void* src, WeightStorage from, WeightStorage to, std::size_t n,
+                            std::vector<unsigned char>& dst) {
+  dst.resize(n * static_cast<std::size_t>(storage_bytes(to)));
+  for (std::size_t e = 0; e < n; ++e) {
+    float v = 0.0f;
+    if (from == WeightStorage::f32)
+      v = static_cast<const float*>(src)[e];
+    else if (from == WeightStorage::f16)
+      v = f16_to_f32(static_cast<const std::uint16_t*>(src)[e]);
+    else
+      v = bf16_to_f32(static_cast<const std::uint16_t*>(src)[e]);
+    if (to == WeightStorage::f32)
+      reinterpret_cast<float*>(dst.data())[e] = v;
+    else if (to == WeightStorage::f16)
+      reinterpret_cast<std::uint16_t*>(dst.data())[e] = f32_to_f16(v);
+    else
+      reinterpret_cast<std::uint16_t*>(dst.data())[e] = f32_to_bf16(v);
+  }
+}
+}  // namespace detail
+
+[[nodiscard]] inline Status load_mlp(const WeightsFile& file, std::string_view net, Mlp& out,
+                                     const WeightLoadOptions& options = {}) {
   MlpLayout layout;
   UPE_TRY(check_mlp_chain(file, net, layout));
   std::vector<DenseLayerSource> layers(layout.layers.size());
+  std::vector<std::vector<unsigned char>> converted(layout.layers.size());
   for (std::size_t i = 0; i < layers.size(); ++i) {
     const MlpLayerLayout& l = layout.layers[i];
     DenseLayerSource& d = layers[i];
@@ -41,15 +80,22 @@ namespace upe {
     d.weights = l.weight->data;
     d.bias = l.bias->data;
     d.activation = l.activation;
+    if (options.convert && options.storage != d.storage) {
+      detail::convert_weights(d.weights, d.storage, options.storage, l.in * l.out, converted[i]);
+      d.storage = options.storage;
+      d.weights = converted[i].data();
+    }
   }
+  // Mlp::create packs (copies) the weights, so the converted buffers may go.
   return Mlp::create(layers, out);
 }
 
 // The fixed-size variant: the file's shapes must be exactly Sizes...
 template <int... Sizes>
-[[nodiscard]] inline Status load_fixed_mlp(const WeightsFile& file, std::string_view net, FixedMlp<Sizes...>& out) {
+[[nodiscard]] inline Status load_fixed_mlp(const WeightsFile& file, std::string_view net, FixedMlp<Sizes...>& out,
+                                           const WeightLoadOptions& options = {}) {
   Mlp mlp;
-  UPE_TRY(load_mlp(file, net, mlp));
+  UPE_TRY(load_mlp(file, net, mlp, options));
   return FixedMlp<Sizes...>::from_mlp(std::move(mlp), out);
 }
 

@@ -189,7 +189,7 @@ class Mlp {
                                             batch, y, y_stride);
         break;
     }
-    apply_activation(l.activation, y, batch, l.out, static_cast<int>(y_stride));
+    kernels::activate(l.activation, y, batch, l.out, static_cast<int>(y_stride));
   }
 
   Layer layers_[kMaxLayers];

@@ -34,10 +34,11 @@ inline constexpr int kAnchorPose = kAnchorJoints * 3;  // 156 floats, joint-majo
 // An MLP with the contract's optional input/output normalisation.
 class NormalisedMlp {
  public:
-  [[nodiscard]] static Status load(const WeightsFile& file, std::string_view net, NormalisedMlp& out) {
+  [[nodiscard]] static Status load(const WeightsFile& file, std::string_view net, NormalisedMlp& out,
+                                   const WeightLoadOptions& options = {}) {
     NormalisedMlp m;
     m.name_ = std::string(net);
-    UPE_TRY(load_mlp(file, net, m.mlp_));
+    UPE_TRY(load_mlp(file, net, m.mlp_, options));
     UPE_TRY(copy_norm(file, m.name_ + ".input_mean", m.mlp_.input_size(), m.in_mean_));
     UPE_TRY(copy_norm(file, m.name_ + ".input_std", m.mlp_.input_size(), m.in_std_));
     UPE_TRY(copy_norm(file, m.name_ + ".output_mean", m.mlp_.output_size(), m.out_mean_));
@@ -171,16 +172,18 @@ template <class LoadFn>
 // The anchor autoencoder (MODULE_CONTRACT.md section 2).
 class CoreModel {
  public:
-  [[nodiscard]] static Status load(const WeightsFile& f, CoreModel& out) {
+  // `options` can re-encode the weights at load (load_mlp.hpp), e.g. run an
+  // f32 file with bf16 weights; the core_id stays the file's.
+  [[nodiscard]] static Status load(const WeightsFile& f, CoreModel& out, const WeightLoadOptions& options = {}) {
     UPE_TRY(detail::expect_kind(f, "core", "core file"));
     CoreModel c;
     c.core_id_ = f.core_id();
     UPE_TRY(detail::value_int(f, "core.z_dim", 1, 65536, c.z_dim_));
     UPE_TRY(detail::value_int(f, "core.shape_dim", 1, 65536, c.shape_dim_));
-    UPE_TRY(NormalisedMlp::load(f, "encoder", c.encoder_));
-    UPE_TRY(NormalisedMlp::load(f, "offset_decoder", c.offset_decoder_));
-    UPE_TRY(NormalisedMlp::load(f, "offset_proj", c.offset_proj_));
-    UPE_TRY(NormalisedMlp::load(f, "pose_decoder", c.pose_decoder_));
+    UPE_TRY(NormalisedMlp::load(f, "encoder", c.encoder_, options));
+    UPE_TRY(NormalisedMlp::load(f, "offset_decoder", c.offset_decoder_, options));
+    UPE_TRY(NormalisedMlp::load(f, "offset_proj", c.offset_proj_, options));
+    UPE_TRY(NormalisedMlp::load(f, "pose_decoder", c.pose_decoder_, options));
     c.proj_dim_ = c.offset_proj_.output_size();
     UPE_TRY(detail::expect_shape(c.encoder_, kAnchorPose, c.z_dim_ + c.shape_dim_));
     UPE_TRY(detail::expect_shape(c.offset_decoder_, c.shape_dim_, kAnchorPose));
@@ -203,8 +206,8 @@ class CoreModel {
     out = std::move(c);
     return Status::ok();
   }
-  [[nodiscard]] static Status load_file(const char* path, CoreModel& out) {
-    return detail::load_from_file(path, [&](const WeightsFile& f) { return load(f, out); });
+  [[nodiscard]] static Status load_file(const char* path, CoreModel& out, const WeightLoadOptions& options = {}) {
+    return detail::load_from_file(path, [&](const WeightsFile& f) { return load(f, out, options); });
   }
 
   [[nodiscard]] uint64_t core_id() const { return core_id_; }
@@ -236,7 +239,8 @@ class CoreModel {
 class TopologyModel {
  public:
   // Validates the pairing with `core` (core_id) as well as the file itself.
-  [[nodiscard]] static Status load(const WeightsFile& f, const CoreModel& core, TopologyModel& out) {
+  [[nodiscard]] static Status load(const WeightsFile& f, const CoreModel& core, TopologyModel& out,
+                                   const WeightLoadOptions& options = {}) {
     UPE_TRY(detail::expect_kind(f, "topology", "topology module"));
     UPE_TRY(detail::expect_core(f, core.core_id(), "module"));
     TopologyModel t;
@@ -256,9 +260,9 @@ class TopologyModel {
     if (!(t.root_height_ > 0.0f))
       return Status::error(ErrorCode::bad_section, "module '%s': topology.root_height_m must be > 0", t.name_.c_str());
     if (f.has_value("topology.convention")) t.convention_ = std::string(f.value("topology.convention"));
-    UPE_TRY(NormalisedMlp::load(f, "f", t.f_));
-    UPE_TRY(NormalisedMlp::load(f, "g", t.g_));
-    UPE_TRY(NormalisedMlp::load(f, "ik", t.ik_));
+    UPE_TRY(NormalisedMlp::load(f, "f", t.f_, options));
+    UPE_TRY(NormalisedMlp::load(f, "g", t.g_, options));
+    UPE_TRY(NormalisedMlp::load(f, "ik", t.ik_, options));
     UPE_TRY(detail::expect_shape(t.f_, js * 3, kAnchorPose));
     UPE_TRY(detail::expect_shape(t.g_, kAnchorPose, js * 3));
     UPE_TRY(detail::expect_shape(t.ik_, js * 6, js * 6));
@@ -280,8 +284,9 @@ class TopologyModel {
     out = std::move(t);
     return Status::ok();
   }
-  [[nodiscard]] static Status load_file(const char* path, const CoreModel& core, TopologyModel& out) {
-    return detail::load_from_file(path, [&](const WeightsFile& f) { return load(f, core, out); });
+  [[nodiscard]] static Status load_file(const char* path, const CoreModel& core, TopologyModel& out,
+                                        const WeightLoadOptions& options = {}) {
+    return detail::load_from_file(path, [&](const WeightsFile& f) { return load(f, core, out, options); });
   }
 
   [[nodiscard]] const std::string& name() const { return name_; }

@@ -40,7 +40,8 @@ namespace upe {
 
 class PresetModel {
  public:
-  [[nodiscard]] static Status load(const WeightsFile& f, const CoreModel& core, PresetModel& out) {
+  [[nodiscard]] static Status load(const WeightsFile& f, const CoreModel& core, PresetModel& out,
+                                   const WeightLoadOptions& options = {}) {
     UPE_TRY(detail::expect_kind(f, "preset", "preset module"));
     UPE_TRY(detail::expect_core(f, core.core_id(), "preset"));
     PresetModel p;
@@ -68,13 +69,14 @@ class PresetModel {
         return Status::error(ErrorCode::unknown_joint, "preset '%s' lacks %s", p.name_.c_str(),
                              kAnchorJointNames[need]);
     }
-    UPE_TRY(NormalisedMlp::load(f, "f", p.f_));
+    UPE_TRY(NormalisedMlp::load(f, "f", p.f_, options));
     UPE_TRY(detail::expect_shape(p.f_, 3 * static_cast<int>(p.anchor_.size()), kAnchorPose));
     out = std::move(p);
     return Status::ok();
   }
-  [[nodiscard]] static Status load_file(const char* path, const CoreModel& core, PresetModel& out) {
-    return detail::load_from_file(path, [&](const WeightsFile& f) { return load(f, core, out); });
+  [[nodiscard]] static Status load_file(const char* path, const CoreModel& core, PresetModel& out,
+                                        const WeightLoadOptions& options = {}) {
+    return detail::load_from_file(path, [&](const WeightsFile& f) { return load(f, core, out, options); });
   }
   [[nodiscard]] const std::string& name() const { return name_; }
   [[nodiscard]] uint64_t core_id() const { return core_id_; }

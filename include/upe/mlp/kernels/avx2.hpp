@@ -6,6 +6,7 @@
 
 #include <cstdint>
 
+#include "upe/mlp/kernels/activation_tiled.hpp"
 #include "upe/mlp/kernels/dense_tiled.hpp"
 
 namespace upe::kernels {
@@ -24,6 +25,19 @@ struct VecAvx2 {
   static void store_f32(float* p, reg v) { _mm256_storeu_ps(p, v); }
   static reg add(reg a, reg b) { return _mm256_add_ps(a, b); }
   static reg fmadd(reg a, reg b, reg c) { return _mm256_fmadd_ps(a, b, c); }
+  // For the activations (activation_tiled.hpp).
+  static reg loadu_f32(const float* p) { return _mm256_loadu_ps(p); }
+  static reg sub(reg a, reg b) { return _mm256_sub_ps(a, b); }
+  static reg mul(reg a, reg b) { return _mm256_mul_ps(a, b); }
+  static reg div(reg a, reg b) { return _mm256_div_ps(a, b); }
+  static reg min(reg a, reg b) { return _mm256_min_ps(a, b); }
+  static reg max(reg a, reg b) { return _mm256_max_ps(a, b); }
+  static reg round_nearest(reg a) { return _mm256_round_ps(a, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC); }
+  // 2^n for integral n in [-126, 127]: n + 127 in the exponent bits.
+  static reg pow2_int(reg n) {
+    const __m256i e = _mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127));
+    return _mm256_castsi256_ps(_mm256_slli_epi32(e, 23));
+  }
   template <WeightStorage St>
   static reg load_w(const storage_element_t<St>* p) {
     if constexpr (St == WeightStorage::f32) {
@@ -43,6 +57,10 @@ template <WeightStorage St>
 inline void dense(const storage_element_t<St>* packed, const float* bias, int padded_out, int in, const float* x,
                   std::ptrdiff_t x_stride, int batch, float* y, std::ptrdiff_t y_stride) {
   detail::dense_tiled<VecAvx2, St>(packed, bias, padded_out, in, x, x_stride, batch, y, y_stride);
+}
+
+inline void activate(const ActivationSpec& a, float* y, int batch, int width, int stride) {
+  detail::activate_rows<VecAvx2>(a, y, batch, width, stride);
 }
 
 }  // namespace avx2

@@ -6,6 +6,7 @@
 
 #include <cstdint>
 
+#include "upe/mlp/kernels/activation_tiled.hpp"
 #include "upe/mlp/kernels/dense_tiled.hpp"
 
 namespace upe::kernels {
@@ -27,6 +28,21 @@ struct VecAvx512 {
   // The all-lanes masked forms: GCC 12's unmasked intrinsics pass an
   // "undefined" register that trips -Wmaybe-uninitialized (GCC PR 105593).
   static constexpr __mmask16 kAll = 0xFFFF;
+  // For the activations (activation_tiled.hpp).
+  static reg loadu_f32(const float* p) { return _mm512_loadu_ps(p); }
+  static reg sub(reg a, reg b) { return _mm512_sub_ps(a, b); }
+  static reg mul(reg a, reg b) { return _mm512_mul_ps(a, b); }
+  static reg div(reg a, reg b) { return _mm512_div_ps(a, b); }
+  static reg min(reg a, reg b) { return _mm512_maskz_min_ps(kAll, a, b); }
+  static reg max(reg a, reg b) { return _mm512_maskz_max_ps(kAll, a, b); }
+  static reg round_nearest(reg a) {
+    return _mm512_maskz_roundscale_ps(kAll, a, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  }
+  // 2^n for integral n in [-126, 127]: n + 127 in the exponent bits.
+  static reg pow2_int(reg n) {
+    const __m512i e = _mm512_add_epi32(_mm512_maskz_cvtps_epi32(kAll, n), _mm512_set1_epi32(127));
+    return _mm512_castsi512_ps(_mm512_maskz_slli_epi32(kAll, e, 23));
+  }
   template <WeightStorage St>
   static reg load_w(const storage_element_t<St>* p) {
     if constexpr (St == WeightStorage::f32) {
@@ -47,6 +63,10 @@ template <WeightStorage St>
 inline void dense(const storage_element_t<St>* packed, const float* bias, int padded_out, int in, const float* x,
                   std::ptrdiff_t x_stride, int batch, float* y, std::ptrdiff_t y_stride) {
   detail::dense_tiled<VecAvx512, St>(packed, bias, padded_out, in, x, x_stride, batch, y, y_stride);
+}
+
+inline void activate(const ActivationSpec& a, float* y, int batch, int width, int stride) {
+  detail::activate_rows<VecAvx512>(a, y, batch, width, stride);
 }
 
 }  // namespace avx512

@@ -1,5 +1,5 @@
 // Compile-time choice of the dense-layer backend from the target ISA.
-// Every backend file defines the same names (kBackendName, kPanel, dense<St>)
+// Every backend file defines the same names (kBackendName, kPanel, dense<St>, activate)
 // in its own inline namespace, so exactly one is visible as upe::kernels::*
 // while the mangled names stay distinct between translation units built for
 // different ISAs (no ODR clash when an engine mixes them).

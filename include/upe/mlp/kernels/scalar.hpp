@@ -5,6 +5,7 @@
 
 #include <cstddef>
 
+#include "upe/mlp/activation.hpp"
 #include "upe/mlp/storage.hpp"
 #include "upe/weights/half.hpp"
 
@@ -34,6 +35,11 @@ inline void dense(const storage_element_t<St>* packed, const float* bias, int pa
       for (int k = 0; k < in; ++k) acc += weight_to_f32<St>(row[k]) * x[b * x_stride + k];
       y[b * y_stride + o] = acc;
     }
+}
+
+// The reference activations: libm per element.
+inline void activate(const ActivationSpec& a, float* y, int batch, int width, int stride) {
+  apply_activation(a, y, batch, width, stride);
 }
 
 }  // namespace scalar
