@@ -7,6 +7,8 @@
 #include <map>
 #include <memory>
 #include <random>
+#include <string>
+#include <tuple>
 #include <utility>
 
 #if defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))
@@ -19,6 +21,9 @@
 
 #include "upe/aligned_buffer.hpp"
 #include "upe/weights/half.hpp"
+#include "upe/weights/mlp_layout.hpp"
+#include "upe/weights/read_file.hpp"
+#include "upe/weights/weights_file.hpp"
 
 namespace bench {
 
@@ -34,69 +39,147 @@ double thread_cpu_seconds() {
 
 }  // namespace
 
-const std::vector<RefLayer>& model() {
-  static const std::vector<RefLayer> layers = [] {
-    std::mt19937 rng(42);
-    std::vector<RefLayer> ls(kLayers);
-    for (int i = 0; i < kLayers; ++i) {
-      RefLayer& l = ls[std::size_t(i)];
-      l.in = kSizes[i];
-      l.out = kSizes[i + 1];
-      l.relu = i + 1 < kLayers;
-      // He-style scale keeps activations O(1) through the ReLU stack.
-      std::normal_distribution<float> w(0.0f, std::sqrt(2.0f / float(l.in)));
-      std::uniform_real_distribution<float> b(-0.1f, 0.1f);
-      const std::size_t n = std::size_t(l.in) * std::size_t(l.out);
-      l.w.resize(n);
-      l.f16.resize(n);
-      l.bf16.resize(n);
-      for (std::size_t e = 0; e < n; ++e) {
-        l.w[e] = w(rng);
-        l.f16[e] = upe::f32_to_f16(l.w[e]);
-        l.bf16[e] = upe::f32_to_bf16(l.w[e]);
-      }
-      l.bias.resize(std::size_t(l.out));
-      for (float& v : l.bias) v = b(rng);
-    }
-    return ls;
-  }();
-  return layers;
+namespace {
+
+void round_weights(RefLayer& l) {
+  l.f16.resize(l.w.size());
+  l.bf16.resize(l.w.size());
+  for (std::size_t e = 0; e < l.w.size(); ++e) {
+    l.f16[e] = upe::f32_to_f16(l.w[e]);
+    l.bf16[e] = upe::f32_to_bf16(l.w[e]);
+  }
 }
 
-std::size_t macs_per_sample() {
+// Network `name` of a weights file, its weights as f32.
+bool load_net(const upe::WeightsFile& file, const char* name, RefNet& out, std::string& error) {
+  upe::MlpLayout layout;
+  if (upe::Status st = upe::check_mlp_chain(file, name, layout); !st) {
+    error = st.message();
+    return false;
+  }
+  out.name = name;
+  for (const upe::MlpLayerLayout& ll : layout.layers) {
+    RefLayer l;
+    l.in = int(ll.in);
+    l.out = int(ll.out);
+    l.act = ll.activation;
+    l.w.resize(ll.in * ll.out);
+    l.bias.resize(ll.out);
+    if (!upe::tensor_to_f32(*ll.weight, l.w) || !upe::tensor_to_f32(*ll.bias, l.bias)) {
+      error = std::string("cannot read the weights of ") + name;
+      return false;
+    }
+    round_weights(l);
+    out.layers.push_back(std::move(l));
+  }
+  return true;
+}
+
+double activate(const upe::ActivationSpec& a, double v) {
+  switch (a.kind) {
+    case upe::Activation::linear:
+      return v;
+    case upe::Activation::relu:
+      return v < 0 ? 0 : v;
+    case upe::Activation::leaky_relu:
+      return v < 0 ? v * a.param : v;
+    case upe::Activation::tanh:
+      return std::tanh(v);
+    case upe::Activation::sigmoid:
+      return 1 / (1 + std::exp(-v));
+    case upe::Activation::silu:
+      return v / (1 + std::exp(-v));
+    case upe::Activation::elu:
+      return v > 0 ? v : a.param * std::expm1(v);
+  }
+  return v;
+}
+
+}  // namespace
+
+std::size_t RefNet::macs_per_sample() const {
   std::size_t m = 0;
-  for (const RefLayer& l : model()) m += std::size_t(l.in) * std::size_t(l.out);
+  for (const RefLayer& l : layers) m += std::size_t(l.in) * std::size_t(l.out);
   return m;
 }
 
-double flops_per_sample() { return 2.0 * double(macs_per_sample()); }
-
-const std::vector<float>& input(int batch) {
-  static const std::vector<float> all = [] {
-    std::mt19937 rng(7);
-    std::uniform_real_distribution<float> u(-1.0f, 1.0f);
-    std::vector<float> v(std::size_t(kMaxBatch) * kInput);
-    for (float& x : v) x = u(rng);
-    return v;
+const RefNet& reference_net() {
+  static const RefNet net = [] {
+    std::mt19937 rng(42);
+    RefNet n;
+    n.name = "mlp";
+    n.layers.resize(kLayers);
+    for (int i = 0; i < kLayers; ++i) {
+      RefLayer& l = n.layers[std::size_t(i)];
+      l.in = kSizes[i];
+      l.out = kSizes[i + 1];
+      l.act = {i + 1 < kLayers ? upe::Activation::relu : upe::Activation::linear, 0.0f};
+      // He-style scale keeps activations O(1) through the ReLU stack.
+      std::normal_distribution<float> w(0.0f, std::sqrt(2.0f / float(l.in)));
+      std::uniform_real_distribution<float> b(-0.1f, 0.1f);
+      l.w.resize(std::size_t(l.in) * std::size_t(l.out));
+      for (float& v : l.w) v = w(rng);
+      round_weights(l);
+      l.bias.resize(std::size_t(l.out));
+      for (float& v : l.bias) v = b(rng);
+    }
+    return n;
   }();
-  static std::map<int, std::vector<float>> cache;
-  auto it = cache.find(batch);
-  if (it == cache.end())
-    it = cache.emplace(batch, std::vector<float>(all.begin(), all.begin() + std::ptrdiff_t(batch) * kInput)).first;
-  return it->second;
+  return net;
 }
 
-const std::vector<double>& reference(upe::WeightStorage storage, int batch) {
-  static std::map<std::pair<int, int>, std::vector<double>> cache;
-  const auto key = std::make_pair(int(storage), batch);
+const std::vector<RefNet>& stage_nets(std::string* error) {
+  static std::string load_error;
+  static const std::vector<RefNet> nets = [] {
+    std::vector<RefNet> out;
+    const std::string dir = std::string(UPE_BENCH_DATA_DIR) + "/../../models/";
+    const std::pair<const char*, std::vector<const char*>> files[] = {
+        {"core.upew", {"encoder", "offset_decoder", "offset_proj", "pose_decoder"}}, {"m21.upew", {"f", "g", "ik"}}};
+    for (const auto& [file, names] : files) {
+      std::vector<std::uint8_t> bytes;
+      upe::WeightsFile wf;
+      upe::Status st = upe::read_file_bytes((dir + file).c_str(), bytes);
+      if (st) st = upe::WeightsFile::parse(bytes, wf);
+      if (!st) {
+        load_error = dir + file + ": " + st.message();
+        return std::vector<RefNet>();
+      }
+      for (const char* n : names) {
+        RefNet net;
+        if (!load_net(wf, n, net, load_error)) return std::vector<RefNet>();
+        out.push_back(std::move(net));
+      }
+    }
+    return out;
+  }();
+  if (error != nullptr) *error = load_error;
+  return nets;
+}
+
+const std::vector<float>& input(const RefNet& net, int batch) {
+  static std::map<std::pair<const RefNet*, int>, std::vector<float>> cache;
+  const auto key = std::make_pair(&net, batch);
   auto it = cache.find(key);
   if (it != cache.end()) return it->second;
-  const std::vector<float>& x = input(batch);
-  std::vector<double> out(std::size_t(batch) * kOutput);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  std::vector<float> v(std::size_t(batch) * std::size_t(net.input_size()));
+  for (float& x : v) x = u(rng);
+  return cache.emplace(key, std::move(v)).first->second;
+}
+
+const std::vector<double>& reference(const RefNet& net, upe::WeightStorage storage, int batch) {
+  static std::map<std::tuple<const RefNet*, int, int>, std::vector<double>> cache;
+  const auto key = std::make_tuple(&net, int(storage), batch);
+  auto it = cache.find(key);
+  if (it != cache.end()) return it->second;
+  const std::vector<float>& x = input(net, batch);
+  const std::size_t in = std::size_t(net.input_size()), no = std::size_t(net.output_size());
+  std::vector<double> out(std::size_t(batch) * no);
   std::vector<double> a, b;
   for (int s = 0; s < batch; ++s) {
-    a.assign(x.begin() + std::ptrdiff_t(s) * kInput, x.begin() + std::ptrdiff_t(s + 1) * kInput);
-    for (const RefLayer& l : model()) {
+    a.assign(x.begin() + std::ptrdiff_t(s * in), x.begin() + std::ptrdiff_t((s + 1) * in));
+    for (const RefLayer& l : net.layers) {
       b.assign(std::size_t(l.out), 0.0);
       for (int o = 0; o < l.out; ++o) {
         double acc = l.bias[std::size_t(o)];
@@ -107,11 +190,11 @@ const std::vector<double>& reference(upe::WeightStorage storage, int batch) {
                                                                : upe::bf16_to_f32(l.bf16[e]);
           acc += double(w) * a[std::size_t(k)];
         }
-        b[std::size_t(o)] = l.relu && acc < 0.0 ? 0.0 : acc;
+        b[std::size_t(o)] = activate(l.act, acc);
       }
       std::swap(a, b);
     }
-    std::copy(a.begin(), a.end(), out.begin() + std::ptrdiff_t(s) * kOutput);
+    std::copy(a.begin(), a.end(), out.begin() + std::ptrdiff_t(s * no));
   }
   return cache.emplace(key, std::move(out)).first->second;
 }
@@ -125,8 +208,8 @@ double max_error(const float* got, const std::vector<double>& ref) {
   return worst;
 }
 
-bool check_output(benchmark::State& state, const float* got, upe::WeightStorage storage, int batch) {
-  const double err = max_error(got, reference(storage, batch));
+bool check_output(benchmark::State& state, const float* got, const RefNet& net, upe::WeightStorage storage, int batch) {
+  const double err = max_error(got, reference(net, storage, batch));
   if (err <= kTolerance) return true;
   char msg[160];
   std::snprintf(msg, sizeof(msg), "output differs from the double reference by %.3g (tolerance %.0e)", err, kTolerance);
@@ -134,9 +217,9 @@ bool check_output(benchmark::State& state, const float* got, upe::WeightStorage 
   return false;
 }
 
-bool check_peer_output(benchmark::State& state, const float* got, int batch) {
-  if (!check_output(state, got, upe::WeightStorage::f32, batch)) return false;
-  const std::vector<float>& u = upe_f32_output(batch);
+bool check_peer_output(benchmark::State& state, const float* got, const RefNet& net, int batch) {
+  if (!check_output(state, got, net, upe::WeightStorage::f32, batch)) return false;
+  const std::vector<float>& u = upe_f32_output(net, batch);
   const std::vector<double> ud(u.begin(), u.end());
   const double err = max_error(got, ud);
   if (err <= kTolerance) return true;
@@ -405,10 +488,11 @@ void timed_loop(benchmark::State& state, bool cold, const std::function<void()>&
   }
 }
 
-void set_mlp_counters(benchmark::State& state, int batch, double weight_bytes, bool cold, const std::string& label) {
+void set_mlp_counters(benchmark::State& state, const RefNet& net, int batch, double weight_bytes, bool cold,
+                      const std::string& label) {
   const MachineLimits& m = limits();
   const double calls = double(state.iterations());
-  const double flops = flops_per_sample() * batch;
+  const double flops = net.flops_per_sample() * batch;
   // Cold: the cold read of the buffer closest in size to the weights.
   const char* level = "cold";
   double bw = weight_bytes <= 1.5 * double(kColdBytes) ? m.cold_gbps : m.cold4_gbps;

@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "upe/mlp/activation.hpp"
 #include "upe/mlp/storage.hpp"
 
 namespace bench {
@@ -19,42 +20,53 @@ namespace bench {
 // The MLP of issue 5: 96 -> 512 -> 512 -> 512 -> 512 -> 192, ReLU between layers.
 inline constexpr int kSizes[] = {96, 512, 512, 512, 512, 192};
 inline constexpr int kLayers = 5;
-inline constexpr int kInput = kSizes[0];
-inline constexpr int kOutput = kSizes[kLayers];
 inline constexpr int kBatches[] = {1, 4, 16, 64};
+inline constexpr int kStageBatches[] = {1, 64};
 inline constexpr int kMaxBatch = 64;
 
 struct RefLayer {
   int in = 0;
   int out = 0;
-  bool relu = false;
+  upe::ActivationSpec act;
   std::vector<float> w;             // [out][in] row-major, as nn.Linear stores it
   std::vector<float> bias;          // [out]
   std::vector<std::uint16_t> f16;   // w rounded to binary16 (bit patterns)
   std::vector<std::uint16_t> bf16;  // w rounded to bfloat16 (bit patterns)
 };
 
-// The one set of weights every implementation in the binary runs (seeded, so
-// every binary and every run gets the same numbers).
-const std::vector<RefLayer>& model();
-std::size_t macs_per_sample();
-double flops_per_sample();
-// batch * kInput floats in [-1, 1], sample-major; the first samples of a
-// larger batch equal a smaller batch's.
-const std::vector<float>& input(int batch);
-// batch * kOutput floats: the model in double precision on the weights as
+// One network every implementation in the binary runs, from one in-memory
+// copy of its f32 weights (rounded to f16 / bf16 for upe's 16-bit cases).
+struct RefNet {
+  std::string name;  // "mlp" (the issue's reference) or a shipped model's stage
+  std::vector<RefLayer> layers;
+  [[nodiscard]] int input_size() const { return layers.front().in; }
+  [[nodiscard]] int output_size() const { return layers.back().out; }
+  [[nodiscard]] std::size_t macs_per_sample() const;
+  [[nodiscard]] double flops_per_sample() const { return 2.0 * double(macs_per_sample()); }
+};
+
+// The issue's MLP (seeded weights, so every binary and run gets the same numbers).
+const RefNet& reference_net();
+// The MLPs of the shipped models' stages with their trained f32 weights
+// (models/core.upew: encoder, offset_decoder, offset_proj, pose_decoder;
+// models/m21.upew: f, g, ik). Empty, with `error` set, when models/ is missing.
+const std::vector<RefNet>& stage_nets(std::string* error = nullptr);
+// batch * input_size floats in [-1, 1] (the networks' inputs are normalised),
+// sample-major; the first samples of a larger batch equal a smaller batch's.
+const std::vector<float>& input(const RefNet& net, int batch);
+// batch * output_size: the network in double precision on the weights as
 // `storage` rounds them (f32 for the peers).
-const std::vector<double>& reference(upe::WeightStorage storage, int batch);
+const std::vector<double>& reference(const RefNet& net, upe::WeightStorage storage, int batch);
 // Largest |got - ref| / max(1, |ref|); a case is accepted below kTolerance.
 inline constexpr double kTolerance = 1e-4;
 double max_error(const float* got, const std::vector<double>& ref);
 // Sets SkipWithError and returns false when `got` does not match.
-bool check_output(benchmark::State& state, const float* got, upe::WeightStorage storage, int batch);
+bool check_output(benchmark::State& state, const float* got, const RefNet& net, upe::WeightStorage storage, int batch);
 // upe's own f32 output (this binary's backend) for `batch` samples.
-const std::vector<float>& upe_f32_output(int batch);
+const std::vector<float>& upe_f32_output(const RefNet& net, int batch);
 // For the peers: `got` must match both the double reference and upe's f32
 // output within kTolerance.
-bool check_peer_output(benchmark::State& state, const float* got, int batch);
+bool check_peer_output(benchmark::State& state, const float* got, const RefNet& net, int batch);
 
 // Machine limits, measured once per process (best of several timed runs) with
 // the widest FMA / load this binary's ISA flags allow.
@@ -78,16 +90,17 @@ double measure_fma_gflops(double seconds);
 double measure_read_gbps(std::size_t bytes, double seconds);
 double measure_cold_read_gbps(std::size_t bytes, int trials);
 void register_machine_benchmarks();
+void register_retarget_benchmarks();
 
 // Writes over a buffer larger than the last-level cache (64 MiB, or
 // UPE_BENCH_EVICT_MB) with ordinary read-modify-write stores.
 void evict_caches();
 
-// One implementation of the MLP: run(state, batch, cold) sets up, checks the
-// output once, runs the timed loop and sets the counters.
+// One implementation of an MLP: run(state, net, batch, cold) sets up, checks
+// the output once, runs the timed loop and sets the counters.
 struct MlpImpl {
   std::string name;  // e.g. "upe-avx512-f16", "eigen-avx512-f32", "torch-f32"
-  std::function<void(benchmark::State&, int, bool)> run;
+  std::function<void(benchmark::State&, const RefNet&, int, bool)> run;
 };
 void add_upe_impls(std::vector<MlpImpl>& impls);
 void add_eigen_impls(std::vector<MlpImpl>& impls);
@@ -99,6 +112,7 @@ void timed_loop(benchmark::State& state, bool cold, const std::function<void()>&
 // The counters of an MLP case: us_per_sample, GFLOPs, GBps (weight bytes read
 // per second), bound_us (the roofline time per sample), roofline (bound /
 // measured, 1 = at the machine's limit), x_bound (measured / bound).
-void set_mlp_counters(benchmark::State& state, int batch, double weight_bytes, bool cold, const std::string& label);
+void set_mlp_counters(benchmark::State& state, const RefNet& net, int batch, double weight_bytes, bool cold,
+                      const std::string& label);
 
 }  // namespace bench

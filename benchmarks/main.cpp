@@ -40,20 +40,30 @@ int main(int argc, char** argv) {
 #ifdef UPE_BENCH_TORCH
   bench::add_torch_impls(impls);
 #endif
-  for (int batch : bench::kBatches)
-    for (bool cold : {false, true}) {
-      if (cold && batch != 1 && batch != bench::kMaxBatch) continue;
-      for (const bench::MlpImpl& impl : impls) {
-        const std::string name = "MLP/" + impl.name + "/batch:" + std::to_string(batch) + (cold ? "/cold" : "/hot");
-        auto run = impl.run;
-        auto* b = benchmark::RegisterBenchmark(
-            name.c_str(), [run, batch, cold](benchmark::State& state) { run(state, batch, cold); });
-        b->Unit(benchmark::kMicrosecond);
-        // Cold: a fixed count, each call after an eviction, timed on this
-        // thread's CPU clock (the eviction itself is not timed).
-        if (cold) b->UseManualTime()->Iterations(batch == 1 ? 300 : 60);
-      }
+  // Name/<impl>/batch:<n>/<hot|cold>; cold: a fixed count, each call after an
+  // eviction, timed on this thread's CPU clock (the eviction itself is not timed).
+  auto add = [&](const std::string& prefix, const bench::RefNet* net, int batch, bool cold) {
+    for (const bench::MlpImpl& impl : impls) {
+      const std::string name = prefix + impl.name + "/batch:" + std::to_string(batch) + (cold ? "/cold" : "/hot");
+      auto run = impl.run;
+      auto* b = benchmark::RegisterBenchmark(
+          name.c_str(), [run, net, batch, cold](benchmark::State& state) { run(state, *net, batch, cold); });
+      b->Unit(benchmark::kMicrosecond);
+      if (cold) b->UseManualTime()->Iterations(batch == 1 ? 300 : 60);
     }
+  };
+  for (int batch : bench::kBatches)
+    for (bool cold : {false, true})
+      if (!cold || batch == 1 || batch == bench::kMaxBatch) add("MLP/", &bench::reference_net(), batch, cold);
+  // Every stage of the shipped models, their trained weights, the same impls.
+  std::string stage_error;
+  const std::vector<bench::RefNet>& stages = bench::stage_nets(&stage_error);
+  if (stages.empty()) std::fprintf(stderr, "upe_bench: stage benchmarks skipped: %s\n", stage_error.c_str());
+  for (const bench::RefNet& net : stages)
+    for (int batch : bench::kStageBatches)
+      for (bool cold : {false, true}) add("Stage/" + net.name + "/", &net, batch, cold);
+
+  bench::register_retarget_benchmarks();
 
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();

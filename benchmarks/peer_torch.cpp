@@ -26,19 +26,22 @@ namespace {
 
 struct TorchMlp {
   std::vector<at::Tensor> w, b;
-  std::vector<bool> relu;
-  TorchMlp() {
-    for (const RefLayer& l : model()) {
+  std::vector<upe::Activation> act;
+  explicit TorchMlp(const RefNet& net) {
+    for (const RefLayer& l : net.layers) {
       w.push_back(at::from_blob(const_cast<float*>(l.w.data()), {l.out, l.in}, at::kFloat).clone());
       b.push_back(at::from_blob(const_cast<float*>(l.bias.data()), {l.out}, at::kFloat).clone());
-      relu.push_back(l.relu);
+      act.push_back(l.act.kind);
     }
   }
   at::Tensor run(const at::Tensor& x) const {
     at::Tensor h = x;
     for (std::size_t i = 0; i < w.size(); ++i) {
       h = at::linear(h, w[i], b[i]);
-      if (relu[i]) h.relu_();
+      if (act[i] == upe::Activation::relu)
+        h.relu_();
+      else if (act[i] == upe::Activation::silu)
+        at::silu_(h);
     }
     return h;
   }
@@ -50,19 +53,26 @@ int single_thread() {
   return openblas_get_num_threads != nullptr ? openblas_get_num_threads() : -1;
 }
 
-void run_torch(benchmark::State& state, int batch, bool cold) {
+void run_torch(benchmark::State& state, const RefNet& ref, int batch, bool cold) {
+  for (const RefLayer& l : ref.layers)
+    if (l.act.kind != upe::Activation::relu && l.act.kind != upe::Activation::silu &&
+        l.act.kind != upe::Activation::linear) {
+      state.SkipWithError("activation not written for the LibTorch peer");
+      return;
+    }
   static const int blas_threads = single_thread();
   c10::InferenceMode guard;
-  const TorchMlp net;
-  const std::vector<float>& xv = input(batch);
+  const TorchMlp net(ref);
+  const std::vector<float>& xv = input(ref, batch);
+  const int in = ref.input_size();
   // Batch 1 as a 1-D tensor: at::linear then takes its matrix-vector path
   // (gemv), several times faster here than the [1, in] addmm / sgemm path,
   // which packs the whole weight matrix on every call.
-  const at::Tensor x = batch == 1 ? at::from_blob(const_cast<float*>(xv.data()), {kInput}, at::kFloat)
-                                  : at::from_blob(const_cast<float*>(xv.data()), {batch, kInput}, at::kFloat);
+  const at::Tensor x = batch == 1 ? at::from_blob(const_cast<float*>(xv.data()), {in}, at::kFloat)
+                                  : at::from_blob(const_cast<float*>(xv.data()), {batch, in}, at::kFloat);
   {
     const at::Tensor y = net.run(x).contiguous();
-    if (!check_peer_output(state, y.data_ptr<float>(), batch)) return;
+    if (!check_peer_output(state, y.data_ptr<float>(), ref, batch)) return;
   }
   timed_loop(state, cold, [&] {
     at::Tensor y = net.run(x);
@@ -71,7 +81,7 @@ void run_torch(benchmark::State& state, int batch, bool cold) {
   double bytes = 0;
   for (const at::Tensor& t : net.w) bytes += double(t.numel()) * sizeof(float);
   const char* env = std::getenv("OPENBLAS_NUM_THREADS");
-  set_mlp_counters(state, batch, bytes, cold,
+  set_mlp_counters(state, ref, batch, bytes, cold,
                    std::string("libtorch ") + TORCH_VERSION + " f32, aten threads " +
                        std::to_string(at::get_num_threads()) + ", openblas threads " + std::to_string(blas_threads) +
                        (env ? std::string(" (OPENBLAS_NUM_THREADS=") + env + ")" : std::string(" (env unset)")));

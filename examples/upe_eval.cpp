@@ -2,7 +2,10 @@
 // the C++ runtime: MLP alone and MLP + gradient refiner.
 //
 //   upe-eval --module FILE --bvh DIR [--core FILE] [--json FILE] [--max-frames N]
+//            [--storage f32|f16|bf16]
 //
+// --storage re-encodes the module's weights at load (WeightLoadOptions), so
+// one f32 file measures what 16-bit storage costs in accuracy.
 // For every *.bvh in DIR whose skeleton matches the module (same joint names):
 // world joints by FK -> normalised Q (the module's root / hip keys) -> ik(Q,
 // the take's own rest offsets, root zeroed) -> FK -> error per joint (all
@@ -58,6 +61,7 @@ int fail(const char* what, const upe::Status& st) {
 int main(int argc, char** argv) {
   std::string module, dir, core_path, json;
   long max_frames = -1;
+  upe::WeightLoadOptions load;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string { return i + 1 < argc ? argv[++i] : std::string(); };
@@ -71,20 +75,35 @@ int main(int argc, char** argv) {
       json = next();
     else if (a == "--max-frames")
       max_frames = std::atol(next().c_str());
-    else {
+    else if (a == "--storage") {
+      const std::string v = next();
+      load.convert = true;
+      if (v == "f32")
+        load.storage = upe::WeightStorage::f32;
+      else if (v == "f16")
+        load.storage = upe::WeightStorage::f16;
+      else if (v == "bf16")
+        load.storage = upe::WeightStorage::bf16;
+      else {
+        std::fprintf(stderr, "upe-eval: --storage takes f32, f16 or bf16, not '%s'\n", v.c_str());
+        return 2;
+      }
+    } else {
       std::fprintf(stderr, "upe-eval: unknown argument '%s'\n", a.c_str());
       return 2;
     }
   }
   if (module.empty() || dir.empty()) {
-    std::fprintf(stderr, "usage: upe-eval --module FILE --bvh DIR [--core FILE] [--json FILE] [--max-frames N]\n");
+    std::fprintf(stderr,
+                 "usage: upe-eval --module FILE --bvh DIR [--core FILE] [--json FILE] [--max-frames N] "
+                 "[--storage f32|f16|bf16]\n");
     return 2;
   }
   if (core_path.empty()) core_path = module.substr(0, module.find_last_of('/') + 1) + "core.upew";
   upe::CoreModel core;
   upe::TopologyModel mod;
   if (auto st = upe::CoreModel::load_file(core_path.c_str(), core); !st) return fail(core_path.c_str(), st);
-  if (auto st = upe::TopologyModel::load_file(module.c_str(), core, mod); !st) return fail(module.c_str(), st);
+  if (auto st = upe::TopologyModel::load_file(module.c_str(), core, mod, load); !st) return fail(module.c_str(), st);
   std::vector<std::string> files;
   if (DIR* d = opendir(dir.c_str())) {
     while (dirent* e = readdir(d)) {
@@ -105,7 +124,9 @@ int main(int argc, char** argv) {
     if (s.names != mod.skeleton().names) continue;
     upe::RetargetOptions opt;
     opt.measure_timing = true;
+    // Exact targets (the take's own joints): solve to 0.1 mm, do not stop on slow progress.
     opt.ik.max_iterations = 10;
+    opt.ik.min_relative_decrease = 1e-4f;
     upe::RetargetContext ctx;
     if (auto st = upe::RetargetContext::create(core, nullptr, &mod, 1, opt, ctx, nullptr, &s); !st)
       return fail("context", st);

@@ -106,6 +106,18 @@ struct IkSettings {
   bool solve_root_translation = false;  // also move joint 0's translation (else it stays as given)
 };
 
+// The refiner settings for per-frame retargeting, where the targets are a
+// network's joint predictions (g): they are not exactly reachable with the
+// target's bone lengths, so the error has a floor (about 1 cm RMS with the
+// shipped modules) that Gauss-Newton reaches in two steps; the third step
+// changed the RMS by 0.001 mm on the CMU walk -> m21 while costing a third of
+// the refiner's time. Stop once a step gains less than 1 %.
+[[nodiscard]] inline IkSettings retarget_ik_settings() {
+  IkSettings s;
+  s.min_relative_decrease = 1e-2f;
+  return s;
+}
+
 struct IkResult {
   int iterations = 0;              // steps taken (accepted + rejected)
   float initial_max_error = 0.0f;  // metres, over targeted joints

@@ -111,13 +111,13 @@ namespace upe {
 }
 
 struct MappedTargetOptions {
-  IkSettings ik;                        // per-frame refiner (warm start); solve_root_translation is forced on
-  int first_frame_iterations = 60;      // first frame (and after reset()): from the rest pose
-  float end_effector_weight = 2.0f;     // weight of mapped wrists, ankles, toes and head (other mapped joints 1)
-  float root_scale = 0.0f;              // > 0: use this instead of root heights
-  bool measure_timing = false;          // fill timing() (pose_decoder, refine, root)
-  bool normalise_size = true;           // decode at the neutral anchor size, scale the result (file comment)
-  std::vector<IkJointLimit> ik_limits;  // empty or one per target joint
+  IkSettings ik = retarget_ik_settings();  // per-frame refiner (warm start); solve_root_translation is forced on
+  int first_frame_iterations = 60;         // first frame (and after reset()): from the rest pose
+  float end_effector_weight = 2.0f;        // weight of mapped wrists, ankles, toes and head (other mapped joints 1)
+  float root_scale = 0.0f;                 // > 0: use this instead of root heights
+  bool measure_timing = false;             // fill timing() (pose_decoder, refine, root)
+  bool normalise_size = true;              // decode at the neutral anchor size, scale the result (file comment)
+  std::vector<IkJointLimit> ik_limits;     // empty or one per target joint
   // Planted feet (RootMotion::contacts from the encoding RetargetContext):
   // pinned where the contact began, eased back over contact_release_frames.
   bool foot_contacts = true;

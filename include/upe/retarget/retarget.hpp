@@ -43,10 +43,10 @@
 namespace upe {
 
 struct RetargetOptions {
-  bool refine = true;                   // run the gradient IK refiner after the IK network
-  IkSettings ik;                        // refiner settings (root translation is never solved)
-  std::vector<float> ik_weights;        // empty: all joints 1; else target joint_count weights
-  std::vector<IkJointLimit> ik_limits;  // empty: none; else target joint_count limits
+  bool refine = true;                      // run the gradient IK refiner after the IK network
+  IkSettings ik = retarget_ik_settings();  // refiner settings (root translation is never solved)
+  std::vector<float> ik_weights;           // empty: all joints 1; else target joint_count weights
+  std::vector<IkJointLimit> ik_limits;     // empty: none; else target joint_count limits
   // Warm start the refiner from the character's previous refined frame
   // instead of the IK network's prediction (the network output is still used
   // on a first frame and after reset()).
