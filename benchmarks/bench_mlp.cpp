@@ -21,7 +21,7 @@ const upe::Mlp& upe_model(const RefNet& net, upe::WeightStorage storage) {
   for (const RefLayer& l : net.layers) {
     const void* w = storage == upe::WeightStorage::f32   ? static_cast<const void*>(l.w.data())
                     : storage == upe::WeightStorage::f16 ? static_cast<const void*>(l.f16.data())
-                                                         : static_cast<const void*>(l.bf16.data());
+                                                         : static_cast<const void*>(l.bf16.data());  // bf16, bf16_dot
     src.push_back({l.in, l.out, storage, w, l.bias.data(), l.act});
   }
   auto mlp = std::make_unique<upe::Mlp>();
@@ -49,8 +49,11 @@ void run_upe(benchmark::State& state, const RefNet& net, upe::WeightStorage stor
     benchmark::DoNotOptimize(y.data());
   });
   if (!ok) state.SkipWithError("Mlp::run failed");
+  // bf16_dot's compute roofline is the dot-product peak where the instruction
+  // exists (elsewhere it runs on the FMA kernel).
+  const double peak = storage == upe::WeightStorage::bf16_dot ? limits().dot_gflops : 0.0;
   set_mlp_counters(state, net, batch, double(mlp.packed_weight_bytes()), cold,
-                   std::string("upe ") + upe::Mlp::backend_name() + " " + upe::storage_name(storage));
+                   std::string("upe ") + upe::Mlp::backend_name() + " " + upe::storage_name(storage), peak);
 }
 
 }  // namespace
@@ -68,7 +71,8 @@ const std::vector<float>& upe_f32_output(const RefNet& net, int batch) {
 }
 
 void add_upe_impls(std::vector<MlpImpl>& impls) {
-  for (upe::WeightStorage s : {upe::WeightStorage::f32, upe::WeightStorage::f16, upe::WeightStorage::bf16})
+  for (upe::WeightStorage s :
+       {upe::WeightStorage::f32, upe::WeightStorage::f16, upe::WeightStorage::bf16, upe::WeightStorage::bf16_dot})
     impls.push_back({std::string("upe-") + upe::Mlp::backend_name() + "-" + upe::storage_name(s),
                      [s](benchmark::State& state, const RefNet& net, int batch, bool cold) {
                        run_upe(state, net, s, batch, cold);

@@ -35,7 +35,7 @@ struct RetargetSetup {
 };
 
 const RetargetSetup& setup(upe::WeightStorage storage) {
-  static std::unique_ptr<RetargetSetup> cache[3];
+  static std::unique_ptr<RetargetSetup> cache[4];
   std::unique_ptr<RetargetSetup>& s = cache[int(storage)];
   if (s) return *s;
   s = std::make_unique<RetargetSetup>();
@@ -118,7 +118,7 @@ void BM_Retarget(benchmark::State& state, upe::WeightStorage storage, int batch,
 void register_retarget_benchmarks() {
   for (bool cold : {false, true})
     for (int batch : {1, 64})
-      for (upe::WeightStorage st : {upe::WeightStorage::f32, upe::WeightStorage::bf16}) {
+      for (upe::WeightStorage st : {upe::WeightStorage::f32, upe::WeightStorage::bf16, upe::WeightStorage::bf16_dot}) {
         const std::string name = std::string("Retarget/") + upe::storage_name(st) + "/batch:" + std::to_string(batch) +
                                  (cold ? "/cold" : "/hot");
         auto* r = benchmark::RegisterBenchmark(

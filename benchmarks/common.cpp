@@ -180,6 +180,8 @@ const std::vector<double>& reference(const RefNet& net, upe::WeightStorage stora
   for (int s = 0; s < batch; ++s) {
     a.assign(x.begin() + std::ptrdiff_t(s * in), x.begin() + std::ptrdiff_t((s + 1) * in));
     for (const RefLayer& l : net.layers) {
+      if (storage == upe::WeightStorage::bf16_dot)  // the layer's input rounded as the kernel rounds it
+        for (double& v : a) v = double(upe::bf16_to_f32(upe::f32_to_bf16(float(v))));
       b.assign(std::size_t(l.out), 0.0);
       for (int o = 0; o < l.out; ++o) {
         double acc = l.bias[std::size_t(o)];
@@ -210,9 +212,10 @@ double max_error(const float* got, const std::vector<double>& ref) {
 
 bool check_output(benchmark::State& state, const float* got, const RefNet& net, upe::WeightStorage storage, int batch) {
   const double err = max_error(got, reference(net, storage, batch));
-  if (err <= kTolerance) return true;
+  const double tol = storage == upe::WeightStorage::bf16_dot ? kToleranceBf16Dot : kTolerance;
+  if (err <= tol) return true;
   char msg[160];
-  std::snprintf(msg, sizeof(msg), "output differs from the double reference by %.3g (tolerance %.0e)", err, kTolerance);
+  std::snprintf(msg, sizeof(msg), "output differs from the double reference by %.3g (tolerance %.0e)", err, tol);
   state.SkipWithError(msg);
   return false;
 }
@@ -315,6 +318,24 @@ void fma_loop(long iters) {
   g_sink = vsum(s);
 }
 
+#if defined(__AVX512BF16__)
+// The same shape for vdpbf16ps: 24 chains, each instruction 32 bf16 pairs.
+void dot_loop(long iters) {
+  __m512 acc[kAcc];
+  for (int j = 0; j < kAcc; ++j) acc[j] = vset1(0.001f * float(j));
+  __m512bh a = reinterpret_cast<__m512bh>(_mm512_set1_epi32(0x3f803f80));        // (1, 1)
+  const __m512bh b = reinterpret_cast<__m512bh>(_mm512_set1_epi32(0x33803380));  // tiny: no overflow
+  for (long i = 0; i < iters; ++i) {
+#pragma GCC unroll 32
+    for (int j = 0; j < kAcc; ++j) acc[j] = _mm512_dpbf16_ps(acc[j], a, b);
+  }
+  __m512 s = acc[0];
+  for (int j = 1; j < kAcc; ++j) s = vadd(s, acc[j]);
+  g_sink = vsum(s);
+}
+constexpr double kDotFlopsPerInstruction = 64.0;
+#endif
+
 float read_pass(const float* p, std::size_t n) {
   constexpr int U = 8;  // independent add chains
   vreg a[U];
@@ -334,6 +355,18 @@ double measure_fma_gflops(double seconds) {
   const double flops = double(kIters) * kAcc * kLanes * 2.0;
   const int runs = std::max(3, int(seconds / (flops / 200e9)));
   return flops / best_seconds(runs, [] { fma_loop(kIters); }) * 1e-9;
+}
+
+double measure_dot_gflops(double seconds) {
+#if defined(__AVX512BF16__)
+  constexpr long kIters = 1 << 20;
+  const double flops = double(kIters) * kAcc * kDotFlopsPerInstruction;
+  const int runs = std::max(3, int(seconds / (flops / 400e9)));
+  return flops / best_seconds(runs, [] { dot_loop(kIters); }) * 1e-9;
+#else
+  static_cast<void>(seconds);
+  return 0.0;
+#endif
 }
 
 double measure_read_gbps(std::size_t bytes, double seconds) {
@@ -386,6 +419,7 @@ const MachineLimits& limits() {
     const long l2 = sysconf(_SC_LEVEL2_CACHE_SIZE);
     l.l2_size = l2 > 0 ? std::size_t(l2) : (std::size_t(1) << 20);
     l.fma_gflops = measure_fma_gflops(0.2);
+    l.dot_gflops = measure_dot_gflops(0.2);
     l.l2_gbps = measure_read_gbps(kL2Bytes, 0.1);
     l.l3_gbps = measure_read_gbps(kL3Bytes, 0.1);
     l.dram_gbps = measure_read_gbps(kDramBytes, 0.3);
@@ -404,6 +438,16 @@ void register_machine_benchmarks() {
                                                   benchmark::Counter::kIsRate);
     state.SetLabel(std::string(kIsa) + ", " + std::to_string(kAcc) + " accumulators");
   });
+#if defined(__AVX512BF16__)
+  benchmark::RegisterBenchmark("machine/bf16_dot_peak", [](benchmark::State& state) {
+    constexpr long kIters = 1 << 16;
+    for (auto _ : state) dot_loop(kIters);
+    state.counters["GFLOPs"] =
+        benchmark::Counter(double(state.iterations()) * double(kIters) * kAcc * kDotFlopsPerInstruction * 1e-9,
+                           benchmark::Counter::kIsRate);
+    state.SetLabel("avx512-bf16 vdpbf16ps, " + std::to_string(kAcc) + " accumulators");
+  });
+#endif
   benchmark::RegisterBenchmark("machine/read_bw/cold_2MiB",
                                [](benchmark::State& state) {
                                  upe::AlignedBuffer<float> buf;
@@ -489,7 +533,7 @@ void timed_loop(benchmark::State& state, bool cold, const std::function<void()>&
 }
 
 void set_mlp_counters(benchmark::State& state, const RefNet& net, int batch, double weight_bytes, bool cold,
-                      const std::string& label) {
+                      const std::string& label, double peak_gflops) {
   const MachineLimits& m = limits();
   const double calls = double(state.iterations());
   const double flops = net.flops_per_sample() * batch;
@@ -504,7 +548,8 @@ void set_mlp_counters(benchmark::State& state, const RefNet& net, int batch, dou
     bw = m.l3_gbps;
   }
   const double t_mem = weight_bytes / (bw * 1e9);
-  const double t_fma = flops / (m.fma_gflops * 1e9);
+  const double peak = peak_gflops > 0.0 ? peak_gflops : m.fma_gflops;
+  const double t_fma = flops / (peak * 1e9);
   const double bound = std::max(t_mem, t_fma);  // seconds per call
   using C = benchmark::Counter;
   state.counters["us_per_sample"] = C(calls * batch * 1e-6, C::kIsRate | C::kInvert);
@@ -515,7 +560,8 @@ void set_mlp_counters(benchmark::State& state, const RefNet& net, int batch, dou
   state.counters["x_bound"] = C(calls * bound, C::kIsRate | C::kInvert);
   char b[96];
   std::snprintf(b, sizeof(b), " | bound: %s (%.2f MB / %.0f GB/s, %.2f MFLOP / %.0f GFLOP/s)",
-                t_mem >= t_fma ? level : "FMA", weight_bytes * 1e-6, bw, flops * 1e-6, m.fma_gflops);
+                t_mem >= t_fma ? level : (peak_gflops > 0.0 ? "DOT" : "FMA"), weight_bytes * 1e-6, bw, flops * 1e-6,
+                peak);
   state.SetLabel(label + b);
 }
 

@@ -59,6 +59,10 @@ const std::vector<float>& input(const RefNet& net, int batch);
 const std::vector<double>& reference(const RefNet& net, upe::WeightStorage storage, int batch);
 // Largest |got - ref| / max(1, |ref|); a case is accepted below kTolerance.
 inline constexpr double kTolerance = 1e-4;
+// bf16_dot rounds every hidden value to bf16: where the f32 and float64 values
+// straddle a rounding boundary they round one bf16 step (2^-8 relative) apart,
+// and that difference propagates (measured up to 2.8e-3 on the MLP).
+inline constexpr double kToleranceBf16Dot = 1e-2;
 double max_error(const float* got, const std::vector<double>& ref);
 // Sets SkipWithError and returns false when `got` does not match.
 bool check_output(benchmark::State& state, const float* got, const RefNet& net, upe::WeightStorage storage, int batch);
@@ -73,6 +77,7 @@ bool check_peer_output(benchmark::State& state, const float* got, const RefNet& 
 struct MachineLimits {
   const char* isa = "";     // "avx512", "avx2+fma", "neon", "scalar"
   double fma_gflops = 0;    // single-core fp32 FMA peak, register-only loop
+  double dot_gflops = 0;    // single-core vdpbf16ps peak (2 flops per bf16 pair), 0 without AVX512-BF16
   double l2_gbps = 0;       // read bandwidth, kL2Bytes buffer
   double l3_gbps = 0;       // read bandwidth, kL3Bytes buffer
   double dram_gbps = 0;     // read bandwidth, kDramBytes buffer
@@ -87,6 +92,7 @@ inline constexpr std::size_t kColdBytes = std::size_t(2) << 20;   // about the 1
 inline constexpr std::size_t kL3Limit = std::size_t(16) << 20;    // weights up to this are "in L3" when hot
 const MachineLimits& limits();
 double measure_fma_gflops(double seconds);
+double measure_dot_gflops(double seconds);
 double measure_read_gbps(std::size_t bytes, double seconds);
 double measure_cold_read_gbps(std::size_t bytes, int trials);
 void register_machine_benchmarks();
@@ -112,7 +118,8 @@ void timed_loop(benchmark::State& state, bool cold, const std::function<void()>&
 // The counters of an MLP case: us_per_sample, GFLOPs, GBps (weight bytes read
 // per second), bound_us (the roofline time per sample), roofline (bound /
 // measured, 1 = at the machine's limit), x_bound (measured / bound).
+// peak_gflops: the compute roofline (0: the f32 FMA peak; bf16_dot: dot_gflops).
 void set_mlp_counters(benchmark::State& state, const RefNet& net, int batch, double weight_bytes, bool cold,
-                      const std::string& label);
+                      const std::string& label, double peak_gflops = 0.0);
 
 }  // namespace bench

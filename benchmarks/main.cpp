@@ -25,6 +25,7 @@ int main(int argc, char** argv) {
   const bench::MachineLimits& m = bench::limits();
   benchmark::AddCustomContext("upe_limits_isa", m.isa);
   benchmark::AddCustomContext("upe_fma_peak_GFLOPs", fmt(m.fma_gflops));
+  benchmark::AddCustomContext("upe_bf16_dot_peak_GFLOPs", fmt(m.dot_gflops));
   benchmark::AddCustomContext("upe_read_L2_512KiB_GBps", fmt(m.l2_gbps));
   benchmark::AddCustomContext("upe_read_L3_4MiB_GBps", fmt(m.l3_gbps));
   benchmark::AddCustomContext("upe_read_DRAM_64MiB_GBps", fmt(m.dram_gbps));

@@ -2,7 +2,7 @@
 // the C++ runtime: MLP alone and MLP + gradient refiner.
 //
 //   upe-eval --module FILE --bvh DIR [--core FILE] [--json FILE] [--max-frames N]
-//            [--storage f32|f16|bf16]
+//            [--storage f32|f16|bf16|bf16-dot]
 //
 // --storage re-encodes the module's weights at load (WeightLoadOptions), so
 // one f32 file measures what 16-bit storage costs in accuracy.
@@ -84,8 +84,10 @@ int main(int argc, char** argv) {
         load.storage = upe::WeightStorage::f16;
       else if (v == "bf16")
         load.storage = upe::WeightStorage::bf16;
+      else if (v == "bf16-dot")
+        load.storage = upe::WeightStorage::bf16_dot;
       else {
-        std::fprintf(stderr, "upe-eval: --storage takes f32, f16 or bf16, not '%s'\n", v.c_str());
+        std::fprintf(stderr, "upe-eval: --storage takes f32, f16, bf16 or bf16-dot, not '%s'\n", v.c_str());
         return 2;
       }
     } else {
@@ -96,7 +98,7 @@ int main(int argc, char** argv) {
   if (module.empty() || dir.empty()) {
     std::fprintf(stderr,
                  "usage: upe-eval --module FILE --bvh DIR [--core FILE] [--json FILE] [--max-frames N] "
-                 "[--storage f32|f16|bf16]\n");
+                 "[--storage f32|f16|bf16|bf16-dot]\n");
     return 2;
   }
   if (core_path.empty()) core_path = module.substr(0, module.find_last_of('/') + 1) + "core.upew";

@@ -38,7 +38,7 @@ struct RandomNet {
         if (st == upe::WeightStorage::f16) {
           hi[e] = upe::f32_to_f16(wi[e]);
           wi[e] = upe::f16_to_f32(hi[e]);  // the reference uses the stored values
-        } else if (st == upe::WeightStorage::bf16) {
+        } else if (st == upe::WeightStorage::bf16 || st == upe::WeightStorage::bf16_dot) {
           hi[e] = upe::f32_to_bf16(wi[e]);
           wi[e] = upe::bf16_to_f32(hi[e]);
         }
@@ -86,9 +86,12 @@ struct RandomNet {
     return v;
   }
 
+  // bf16_dot: each layer's input rounded to bf16 first (as the kernel does).
   std::vector<double> reference(const float* x) const {
     std::vector<double> cur(x, x + sizes[0]);
     for (std::size_t i = 0; i < w.size(); ++i) {
+      if (storage == upe::WeightStorage::bf16_dot)
+        for (double& v : cur) v = double(upe::bf16_to_f32(upe::f32_to_bf16(float(v))));
       const int in = sizes[i], out = sizes[i + 1];
       std::vector<double> next(static_cast<std::size_t>(out));
       for (int o = 0; o < out; ++o) {
@@ -207,5 +210,40 @@ TEST_CASE("mlp: bad shapes, values and buffers are errors") {
   SUBCASE("empty model") {
     upe::Mlp empty;
     CHECK(empty.run(ctx, x, y, 2).code() == upe::ErrorCode::invalid_argument);
+  }
+}
+
+TEST_CASE("mlp: bf16_dot (bf16 inputs, pairwise dot products) matches its float64 definition") {
+#if defined(UPE_KERNELS_HAVE_BF16_DOT)
+  const char* how = " with vdpbf16ps";
+#else
+  const char* how = " (emulated on the f32 kernel)";
+#endif
+  MESSAGE("backend: " << std::string(upe::Mlp::backend_name()) << std::string(how));
+  // One layer: the rounded input is the same bits on both sides, so only f32
+  // summation order remains. Every shape (odd inputs: the zero partner) and tail.
+  for (const std::vector<int>& shape : std::vector<std::vector<int>>{{12, 16}, {7, 1}, {96, 130}, {33, 200}, {1, 64}}) {
+    RandomNet net(shape, upe::WeightStorage::bf16_dot, 3);
+    upe::Mlp mlp;
+    REQUIRE(net.build(mlp).is_ok());
+    CHECK(mlp.storage() == upe::WeightStorage::bf16_dot);
+    for (int batch : {1, 2, 3, 5, 6, 7, 13, 64}) {
+      CAPTURE(shape[0]);
+      CAPTURE(batch);
+      CHECK(max_abs_error(net, mlp, batch, unsigned(batch)) < 1e-5);
+    }
+  }
+  // Several layers: a hidden value next to a bf16 rounding boundary may round
+  // the other way (one bf16 step, 2^-8 relative) in f32 than in float64.
+  for (const std::vector<int>& shape : std::vector<std::vector<int>>{{96, 130, 67, 192}, {33, 64, 200, 3}}) {
+    RandomNet net(shape, upe::WeightStorage::bf16_dot, 5);
+    upe::Mlp mlp;
+    REQUIRE(net.build(mlp).is_ok());
+    for (int batch : {1, 7, 64}) {
+      const double err = max_abs_error(net, mlp, batch, unsigned(batch));
+      CAPTURE(batch);
+      MESSAGE("bf16_dot " << shape[0] << "-..-" << shape.back() << " batch " << batch << ": max abs error " << err);
+      CHECK(err < 2e-3);
+    }
   }
 }

@@ -21,8 +21,9 @@ class FixedMlp {
     constexpr int unit = kernels::kPanel > 16 ? kernels::kPanel : 16;
     return (n + unit - 1) / unit * unit;
   }
+  // As Mlp::max_padded_width(): the widest padded output, or the input + 1 rounded to 16.
   static constexpr int max_padded() {
-    int m = 0;
+    int m = (kSizes[0] + 1 + 15) / 16 * 16;
     for (std::size_t i = 1; i < kSizes.size(); ++i) m = padded(kSizes[i]) > m ? padded(kSizes[i]) : m;
     return m;
   }
@@ -38,6 +39,7 @@ class FixedMlp {
     static_assert(MaxBatch >= 1, "MaxBatch must be >= 1");
     alignas(64) float a[static_cast<std::size_t>(MaxBatch) * kScratchWidth];
     alignas(64) float b[static_cast<std::size_t>(MaxBatch) * kScratchWidth];
+    alignas(64) float c[static_cast<std::size_t>(MaxBatch) * kScratchWidth];  // a layer's converted input
   };
 
   // Takes a loaded dynamic Mlp and checks that its shape is exactly Sizes...
@@ -78,8 +80,8 @@ class FixedMlp {
     float* bufs[2] = {ctx.a, ctx.b};
     // Layer I reads the input (I == 0) or the buffer layer I-1 wrote.
     (mlp_.forward_layer(static_cast<int>(I), I == 0 ? input : bufs[(I + 1) & 1],
-                        I == 0 ? static_cast<std::ptrdiff_t>(kInput) : kScratchWidth, batch, bufs[I & 1],
-                        kScratchWidth),
+                        I == 0 ? static_cast<std::ptrdiff_t>(kInput) : kScratchWidth, batch, bufs[I & 1], kScratchWidth,
+                        ctx.c),
      ...);
   }
 

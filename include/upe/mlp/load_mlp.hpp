@@ -53,13 +53,13 @@ inline void convert_weights(const void* src, WeightStorage from, WeightStorage t
       v = static_cast<const float*>(src)[e];
     else if (from == WeightStorage::f16)
       v = f16_to_f32(static_cast<const std::uint16_t*>(src)[e]);
-    else
+    else  // bf16 (files never hold bf16_dot)
       v = bf16_to_f32(static_cast<const std::uint16_t*>(src)[e]);
     if (to == WeightStorage::f32)
       reinterpret_cast<float*>(dst.data())[e] = v;
     else if (to == WeightStorage::f16)
       reinterpret_cast<std::uint16_t*>(dst.data())[e] = f32_to_f16(v);
-    else
+    else  // bf16 and bf16_dot store the same bits
       reinterpret_cast<std::uint16_t*>(dst.data())[e] = f32_to_bf16(v);
   }
 }

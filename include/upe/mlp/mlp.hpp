@@ -80,11 +80,15 @@ class Mlp {
       dst.activation = l.activation;
       dst.weight_offset = weight_bytes;
       dst.bias_offset = bias_floats;
-      const std::size_t bytes = static_cast<std::size_t>(dst.padded_out) * static_cast<std::size_t>(l.in) *
+      const std::size_t bytes = static_cast<std::size_t>(dst.padded_out) *
+                                static_cast<std::size_t>(packed_inputs(l.in, storage)) *
                                 static_cast<std::size_t>(storage_bytes(storage));
       weight_bytes += round_up(bytes, AlignedBuffer<unsigned char>::kAlignment);
       bias_floats += round_up(static_cast<std::size_t>(dst.padded_out), 16);
       if (dst.padded_out > m.max_padded_width_) m.max_padded_width_ = dst.padded_out;
+      // The input-conversion scratch (bf16_dot) holds one layer input per sample.
+      if (i == 0 && static_cast<int>(round_up(static_cast<std::size_t>(l.in) + 1, 16)) > m.max_padded_width_)
+        m.max_padded_width_ = static_cast<int>(round_up(static_cast<std::size_t>(l.in) + 1, 16));
       m.parameter_count_ += static_cast<std::size_t>(l.out) * static_cast<std::size_t>(l.in) +
                             (l.bias != nullptr ? static_cast<std::size_t>(l.out) : 0u);
     }
@@ -121,6 +125,18 @@ class Mlp {
   // The SIMD backends pad outputs to whole panels; the scalar one still pads
   // to 16 so scratch rows stay 64-byte aligned.
   static constexpr int padded_unit() { return kernels::kPanel > 16 ? kernels::kPanel : 16; }
+  // Inputs per output in the packed layout: the dot-product kernel pads an odd count.
+  static constexpr int packed_inputs(int in, WeightStorage s) {
+#if defined(UPE_KERNELS_HAVE_BF16_DOT)
+    return s == WeightStorage::bf16_dot ? (in + 1) / 2 * 2 : in;
+#else
+    static_cast<void>(s);
+    return in;
+#endif
+  }
+  [[nodiscard]] static bool finite_bits(WeightStorage s, std::uint16_t v) {
+    return s == WeightStorage::f16 ? f16_bits_finite(v) : bf16_bits_finite(v);
+  }
 
   [[nodiscard]] Status pack_layer(int i, const DenseLayerSource& src) {
     Layer& l = layers_[i];
@@ -145,9 +161,15 @@ class Mlp {
       for (std::size_t e = 0; e < static_cast<std::size_t>(l.in) * static_cast<std::size_t>(l.out); ++e) {
         std::uint16_t v;
         std::memcpy(&v, reinterpret_cast<const unsigned char*>(w) + 2 * e, 2);
-        const bool finite = storage_ == WeightStorage::f16 ? f16_bits_finite(v) : bf16_bits_finite(v);
+        const bool finite = finite_bits(storage_, v);
         if (!finite) return Status::error(ErrorCode::non_finite, "MLP layer %d: weight %zu is not finite", i, e);
       }
+#if defined(UPE_KERNELS_HAVE_BF16_DOT)
+      if (storage_ == WeightStorage::bf16_dot) {
+        kernels::pack_panels_pairs(w, l.out, l.in, kernels::kPanel, reinterpret_cast<std::uint16_t*>(dst));
+        return Status::ok();
+      }
+#endif
       pack_as(w, l, reinterpret_cast<std::uint16_t*>(dst));
     }
     return Status::ok();
@@ -167,9 +189,11 @@ class Mlp {
   template <int... Sizes>
   friend class FixedMlp;
 
-  // One layer for `batch` samples: x rows of x_stride floats, y rows of y_stride.
-  void forward_layer(int i, const float* x, std::ptrdiff_t x_stride, int batch, float* y,
-                     std::ptrdiff_t y_stride) const {
+  // One layer for `batch` samples: x rows of x_stride floats, y rows of
+  // y_stride; `scratch` holds batch * max_padded_width() floats (bf16_dot's
+  // rounded input).
+  void forward_layer(int i, const float* x, std::ptrdiff_t x_stride, int batch, float* y, std::ptrdiff_t y_stride,
+                     float* scratch) const {
     const Layer& l = layers_[i];
     const float* bias = biases_.data() + l.bias_offset;
     const unsigned char* w = packed_.data() + l.weight_offset;
@@ -188,6 +212,21 @@ class Mlp {
         kernels::dense<WeightStorage::bf16>(reinterpret_cast<const std::uint16_t*>(w), bias, rows, l.in, x, x_stride,
                                             batch, y, y_stride);
         break;
+      case WeightStorage::bf16_dot: {
+        const std::uint16_t* w16 = reinterpret_cast<const std::uint16_t*>(w);
+#if defined(UPE_KERNELS_HAVE_BF16_DOT)
+        std::uint16_t* xh = reinterpret_cast<std::uint16_t*>(scratch);
+        kernels::to_bf16_pairs(x, x_stride, batch, l.in, xh);
+        kernels::dense_bf16_dot(w16, bias, rows, (l.in + 1) / 2, xh, batch, y, y_stride);
+#else
+        // The same arithmetic on the f32 FMA kernel: inputs rounded to bf16,
+        // products of two bf16 values are exact in f32.
+        for (int b = 0; b < batch; ++b)
+          for (int k = 0; k < l.in; ++k) scratch[b * l.in + k] = bf16_to_f32(f32_to_bf16(x[b * x_stride + k]));
+        kernels::dense<WeightStorage::bf16>(w16, bias, rows, l.in, scratch, l.in, batch, y, y_stride);
+#endif
+        break;
+      }
     }
     kernels::activate(l.activation, y, batch, l.out, static_cast<int>(y_stride));
   }
@@ -202,8 +241,9 @@ class Mlp {
   AlignedBuffer<float> biases_;
 };
 
-// Per-caller scratch for Mlp::run: two ping-pong activation buffers sized for
-// one model (or any model no wider) and a maximum batch.
+// Per-caller scratch for Mlp::run: two ping-pong activation buffers and one
+// for a layer's converted input, sized for one model (or any model no wider)
+// and a maximum batch.
 class MlpContext {
  public:
   [[nodiscard]] static Status create(const Mlp& mlp, int max_batch, MlpContext& out) {
@@ -218,7 +258,7 @@ class MlpContext {
     c.stride_ = max_padded_width;
     c.max_batch_ = max_batch;
     const std::size_t n = static_cast<std::size_t>(max_padded_width) * static_cast<std::size_t>(max_batch);
-    if (!c.a_.allocate(n) || !c.b_.allocate(n))
+    if (!c.a_.allocate(n) || !c.b_.allocate(n) || !c.c_.allocate(n))
       return Status::error(ErrorCode::invalid_argument, "MlpContext: out of memory");
     out = std::move(c);
     return Status::ok();
@@ -228,7 +268,7 @@ class MlpContext {
 
  private:
   friend class Mlp;
-  AlignedBuffer<float> a_, b_;
+  AlignedBuffer<float> a_, b_, c_;  // ping-pong activations; c_: a layer's converted input
   int stride_ = 0;
   int max_batch_ = 0;
 };
@@ -271,7 +311,7 @@ inline Status Mlp::run(MlpContext& ctx, Span<const float> input, Span<float> out
   float* bufs[2] = {ctx.a_.data(), ctx.b_.data()};
   for (int i = 0; i < layer_count_; ++i) {
     float* y = bufs[i & 1];
-    forward_layer(i, x, x_stride, batch, y, stride);
+    forward_layer(i, x, x_stride, batch, y, stride, ctx.c_.data());
     x = y;
     x_stride = stride;
   }

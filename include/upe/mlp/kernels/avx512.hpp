@@ -4,10 +4,13 @@
 
 #include <immintrin.h>
 
+#include <cstddef>
 #include <cstdint>
+#include <cstring>
 
 #include "upe/mlp/kernels/activation_tiled.hpp"
 #include "upe/mlp/kernels/dense_tiled.hpp"
+#include "upe/weights/half.hpp"
 
 namespace upe::kernels {
 inline namespace avx512 {
@@ -68,6 +71,88 @@ inline void dense(const storage_element_t<St>* packed, const float* bias, int pa
 inline void activate(const ActivationSpec& a, float* y, int batch, int width, int stride) {
   detail::activate_rows<VecAvx512>(a, y, batch, width, stride);
 }
+
+#if defined(__AVX512BF16__)
+// WeightStorage::bf16_dot with vdpbf16ps (mlp.hpp uses these when the macro is set).
+#define UPE_KERNELS_HAVE_BF16_DOT 1
+
+// x rows (x_stride floats apart) -> bf16 rows of 2 * pairs values (the odd
+// input's partner 0), rounded to nearest even as f32_to_bf16 does (the
+// instruction treats denormal inputs as zero).
+inline void to_bf16_pairs(const float* x, std::ptrdiff_t x_stride, int batch, int in, std::uint16_t* dst) {
+  const int pairs = (in + 1) / 2;
+  for (int b = 0; b < batch; ++b) {
+    const float* row = x + b * x_stride;
+    std::uint16_t* out = dst + static_cast<std::ptrdiff_t>(b) * 2 * pairs;
+    int k = 0;
+    for (; k + 16 <= in; k += 16)
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + k),
+                          reinterpret_cast<__m256i>(_mm512_cvtneps_pbh(_mm512_loadu_ps(row + k))));
+    for (; k < in; ++k) out[k] = f32_to_bf16(row[k]);
+    if (in & 1) out[in] = 0;
+  }
+}
+
+template <int S>
+inline void dot_tile(const std::uint16_t* panel, const float* bias, int pairs, const std::uint16_t* x,
+                     std::ptrdiff_t x_stride, float* y, std::ptrdiff_t y_stride) {
+  constexpr int R = VecAvx512::kRegsPerPanel;
+  __m512 acc[S][R];
+  for (int r = 0; r < R; ++r) {
+    const __m512 b = _mm512_load_ps(bias + r * 16);
+    for (int s = 0; s < S; ++s) acc[s][r] = b;
+  }
+  for (int k2 = 0; k2 < pairs; ++k2) {
+    const std::uint16_t* w = panel + static_cast<std::ptrdiff_t>(k2) * kPanel * 2;
+    __m512bh wr[R];
+    for (int r = 0; r < R; ++r) wr[r] = reinterpret_cast<__m512bh>(_mm512_load_si512(w + r * 32));
+    for (int s = 0; s < S; ++s) {
+      std::uint32_t pair;  // inputs 2 k2 and 2 k2 + 1 (memcpy: the buffer holds uint16)
+      std::memcpy(&pair, x + s * x_stride + 2 * k2, sizeof(pair));
+      const __m512bh xb = reinterpret_cast<__m512bh>(_mm512_set1_epi32(static_cast<int>(pair)));
+      for (int r = 0; r < R; ++r) acc[s][r] = _mm512_dpbf16_ps(acc[s][r], wr[r], xb);
+    }
+  }
+  for (int s = 0; s < S; ++s)
+    for (int r = 0; r < R; ++r) _mm512_storeu_ps(y + s * y_stride + r * 16, acc[s][r]);
+}
+
+// y[b][o] = bias[o] + sum over pairs of W x, x from to_bf16_pairs (rows of
+// 2 * pairs values), packed by pack_panels_pairs with panel kPanel.
+inline void dense_bf16_dot(const std::uint16_t* packed, const float* bias, int padded_out, int pairs,
+                           const std::uint16_t* x, int batch, float* y, std::ptrdiff_t y_stride) {
+  constexpr int kMaxS = VecAvx512::kMaxSamples;
+  const std::ptrdiff_t xs = 2 * static_cast<std::ptrdiff_t>(pairs);
+  for (int p = 0; p < padded_out / kPanel; ++p) {
+    const std::uint16_t* panel = packed + static_cast<std::ptrdiff_t>(p) * pairs * kPanel * 2;
+    const float* b = bias + p * kPanel;
+    int s0 = 0;
+    for (; s0 + kMaxS <= batch; s0 += kMaxS)
+      dot_tile<kMaxS>(panel, b, pairs, x + s0 * xs, xs, y + s0 * y_stride + p * kPanel, y_stride);
+    const std::uint16_t* xr = x + s0 * xs;
+    float* yr = y + s0 * y_stride + p * kPanel;
+    switch (batch - s0) {
+      case 0:
+        break;
+      case 1:
+        dot_tile<1>(panel, b, pairs, xr, xs, yr, y_stride);
+        break;
+      case 2:
+        dot_tile<2>(panel, b, pairs, xr, xs, yr, y_stride);
+        break;
+      case 3:
+        dot_tile<3>(panel, b, pairs, xr, xs, yr, y_stride);
+        break;
+      case 4:
+        dot_tile<4>(panel, b, pairs, xr, xs, yr, y_stride);
+        break;
+      default:
+        dot_tile<5>(panel, b, pairs, xr, xs, yr, y_stride);
+        break;
+    }
+  }
+}
+#endif
 
 }  // namespace avx512
 }  // namespace upe::kernels

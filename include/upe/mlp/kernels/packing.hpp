@@ -9,6 +9,7 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 #include <cstring>
 
 namespace upe::kernels {
@@ -30,6 +31,25 @@ inline void pack_panels(const T* w_rowmajor, int out, int in, int panel, T* dst)
           v = T(0);
         dst[(static_cast<std::ptrdiff_t>(p) * in + k) * panel + i] = v;
       }
+}
+
+// The layout of the bf16 dot-product kernel: like pack_panels, but inputs in
+// pairs (2k, 2k+1) stored next to each other for every output, so one 32-bit
+// lane holds the two weights vdpbf16ps multiplies by a broadcast input pair:
+// packed[((p * pairs + k2) * P + i) * 2 + t] = W[p * P + i][2 * k2 + t], with
+// pairs = ceil(in / 2) and the odd input's partner zero.
+inline void pack_panels_pairs(const std::uint16_t* w_rowmajor, int out, int in, int panel, std::uint16_t* dst) {
+  const int padded = padded_outputs(out, panel);
+  const int pairs = (in + 1) / 2;
+  for (int p = 0; p < padded / panel; ++p)
+    for (int k2 = 0; k2 < pairs; ++k2)
+      for (int i = 0; i < panel; ++i)
+        for (int t = 0; t < 2; ++t) {
+          const int o = p * panel + i, k = 2 * k2 + t;
+          std::uint16_t v = 0;
+          if (o < out && k < in) std::memcpy(&v, w_rowmajor + static_cast<std::ptrdiff_t>(o) * in + k, sizeof(v));
+          dst[((static_cast<std::ptrdiff_t>(p) * pairs + k2) * panel + i) * 2 + t] = v;
+        }
 }
 
 }  // namespace upe::kernels
