@@ -1,12 +1,15 @@
-#!/usr/bin/python3
-"""Plot and tabulate upe's MLP benchmark JSON.
+#!/ usr / bin / python3
+""
+    "Plot and tabulate upe's MLP benchmark JSON.
 
-    /usr/bin/python3 benchmarks/plot.py results/*.json --png benchmarks/mlp_latency.png --table
+    / usr / bin / python3 benchmarks / plot.py results/*.json --png benchmarks/mlp_latency.png --table
 
 Reads one or more --benchmark_format=json (or --benchmark_out) files from the
 upe_bench* binaries. With repetitions it uses the median aggregate, otherwise
 the single run. Benchmarks are named MLP/<impl>/batch:<n>/<hot|cold>, where
-impl is upe-<backend>-<storage>, eigen-<isa>-f32 or torch-f32.
+impl is upe-<backend>-<storage>, eigen-<isa>-f32 or torch-f32; the shipped
+models' stages Stage/<stage>/<impl>/batch:<n>/<hot|cold> (--stages prints
+them) and the end-to-end Retarget/<storage>/batch:<n>/<hot|cold> (--retarget).
 """
 import argparse
 import json
@@ -14,6 +17,75 @@ import re
 import sys
 
 NAME = re.compile(r"^MLP/([^/]+)/batch:(\d+)/(hot|cold)")
+STAGE = re.compile(r"^Stage/([^/]+)/([^/]+)/batch:(\d+)/(hot|cold)")
+RETARGET = re.compile(r"^Retarget/([^/]+)/batch:(\d+)/(hot|cold)")
+
+
+def load_matching(paths, pattern):
+    """{pattern groups: row}, medians when the file has repetitions."""
+    rows = {}
+    for path in paths:
+        with open(path) as f:
+            data = json.load(f)
+        have_median = any(b.get("aggregate_name") == "median" for b in data["benchmarks"])
+        for b in data["benchmarks"]:
+            if have_median and b.get("aggregate_name") != "median":
+                continue
+            if not have_median and b.get("run_type") == "aggregate":
+                continue
+            m = pattern.match(b.get("run_name", b["name"]))
+            if not m or b.get("error_occurred"):
+                continue
+            b["_file"] = path
+            rows[m.groups()] = b
+    return rows
+
+
+STAGE_ORDER = ["f", "encoder", "offset_decoder", "offset_proj", "pose_decoder", "g", "ik"]
+
+
+def stage_table(paths, out):
+    """One row per stage, batch and cache: µs per sample of every impl, upe's
+    x bound (its own roofline) and the peers as a ratio to upe's fastest."""
+    rows = load_matching(paths, STAGE)
+    order = ["f32", "f16", "bf16", "bf16-dot"]
+    impls = sorted({k[1] for k in rows}, key=lambda i: (not i.startswith("upe"), next(
+        (n for n, s in enumerate(order) if i.endswith("-" + s) and not (s == "bf16" and i.endswith("dot"))), 9), i))
+    upe = [i for i in impls if i.startswith("upe")]
+    peers = [i for i in impls if not i.startswith("upe")]
+    out.write("| stage | batch | cache | " + " | ".join(i.replace("upe-", "") for i in impls) +
+              " | upe x bound | " + " | ".join(f"{p.split('-')[0]} / upe" for p in peers) + " |\n")
+    out.write("|---|---:|---|" + "---:|" * len(impls) + "---|" + "---:|" * len(peers) + "\n")
+    stages = sorted({k[0] for k in rows}, key=lambda n: STAGE_ORDER.index(n) if n in STAGE_ORDER else 99)
+    for cache in ("hot", "cold"):
+        for batch in sorted({int(k[2]) for k in rows}):
+            for st in stages:
+                got = {i: rows.get((st, i, str(batch), cache)) for i in impls}
+                if not any(got.values()):
+                    continue
+                t = {i: r["us_per_sample"] for i, r in got.items() if r}
+                best = min((t[i] for i in upe if i in t), default=None)
+                cells = [f"{t[i]:.2f}" if i in t else "" for i in impls]
+                xb = "/".join(f"{got[i]['x_bound']:.2f}" for i in upe if got.get(i))
+                ratios = [f"{t[p] / best:.2f}" if p in t and best else "" for p in peers]
+                out.write(f"| {st} | {batch} | {cache} | " + " | ".join(cells) + f" | {xb} | " +
+                          " | ".join(ratios) + " |\n")
+
+
+def retarget_table(paths, out):
+    rows = load_matching(paths, RETARGET)
+    keys = ["fk_norm_us", "f_us", "enc_us", "dec_us", "g_us", "ik_net_us", "refine_us"]
+    out.write("| weights | batch | cache | µs per character | " + " | ".join(k[:-3] for k in keys) +
+              " | refiner steps |\n")
+    out.write("|---|---:|---|---:|" + "---:|" * len(keys) + "---:|\n")
+    for cache in ("hot", "cold"):
+        for batch in ("1", "64"):
+            for storage in ("f32", "bf16", "bf16-dot"):
+                r = rows.get((storage, batch, cache))
+                if r is None:
+                    continue
+                out.write(f"| {storage} | {batch} | {cache} | {r['us_per_character']:.1f} | " +
+                          " | ".join(f"{r[k]:.1f}" for k in keys) + f" | {r['refine_iterations']:.2f} |\n")
 
 
 def load(paths):
@@ -110,7 +182,15 @@ def main():
     ap.add_argument("json", nargs="+")
     ap.add_argument("--png", help="write the latency plot here")
     ap.add_argument("--table", action="store_true", help="print a markdown table of the MLP cases")
+    ap.add_argument("--stages", action="store_true", help="print a markdown table of the stage cases")
+    ap.add_argument("--retarget", action="store_true", help="print a markdown table of the end-to-end cases")
     args = ap.parse_args()
+    if args.stages:
+        stage_table(args.json, sys.stdout)
+    if args.retarget:
+        retarget_table(args.json, sys.stdout)
+    if args.stages or args.retarget:
+        return
     rows, contexts = load(args.json)
     if not rows:
         sys.exit("no MLP benchmarks in " + ", ".join(args.json))

@@ -102,18 +102,21 @@ TEST_CASE("contact: a walk onto a much shorter and a much taller skeleton keeps 
     // for the module-less (mapped by name) decode of the same target: height error mean, slide mean.
     double bounds[3][6];
   };
-  // Measured (models/ of 2026-12-12 12:25, 4-minute topology modules; contacts and refiner on, 30 Hz):
-  //   cmu_mb walk_trial_unidentified (86 frames, 9 contacts): x1 1.97 / 6.32, 9.46 / 24.47 (source's own
-  //   slide 2.78; 26 without foot contacts), mapped 4.48, 6.00; x0.6 1.18 / 3.79, 5.68 / 14.68, mapped
-  //   2.69, 3.60; x1.5 2.95 / 9.48, 14.20 / 36.70, mapped 6.71, 9.01.
-  //   m21 female-walk (64 frames, 8 contacts): x1 1.71 / 3.70, 1.19 / 2.16 (source 3.08), mapped 0.66,
-  //   1.12; x0.6 1.02 / 2.22, 0.71 / 1.30, mapped 0.39, 0.67; x1.5 2.56 / 5.55, 1.78 / 3.25, mapped 0.99, 1.67.
+  // Measured (models/ of 2026-12-12 12:25, 4-minute topology modules; contacts, refiner and leg IK on, 30 Hz):
+  //   cmu_mb walk_trial_unidentified (117 frames, 9 contacts): x1 1.97 / 6.44, 7.31 / 16.88 (source's own
+  //   slide 2.78; 9.46 / 24.47 without leg IK, 26 without foot contacts), mapped 4.21, 4.42 (5.99 without
+  //   leg IK); x0.6 1.18 / 3.87, 4.38 / 10.13, mapped 2.52, 2.65; x1.5 2.96 / 9.67, 10.96 / 25.31, mapped
+  //   6.31, 6.63. Planted
+  //   ankles stay exactly on their pins; what slides is the pin itself, dragged by the leash when the weak
+  //   cmu_mb module's prediction runs more than 0.3 x root height away (its MLP IK is off by 4.6 cm).
+  //   m21 female-walk (125 frames, 8 contacts): x1 1.77 / 3.82, 1.21 / 1.99 (source 3.08), mapped 0.72,
+  //   1.10; x0.6 1.06 / 2.29, 0.73 / 1.19, mapped 0.43, 0.66; x1.5 2.65 / 5.73, 1.82 / 2.98, mapped 1.08, 1.65.
   // Bounds: about 1.3x those.
   const Walk walks[] = {
       {"cmu_mocap/mb_friendly_2010/walk_trial_unidentified.bvh",
        "../../examples/data/cmu_mb_walk_02_01.bvh",
        1,
-       {{2.6, 8.2, 12.3, 31.8, 5.8, 7.8}, {1.5, 4.9, 7.4, 19.1, 3.5, 4.7}, {3.8, 12.3, 18.5, 47.7, 8.7, 11.7}}},
+       {{2.6, 8.4, 9.5, 22.0, 5.5, 5.8}, {1.5, 5.0, 5.7, 13.2, 3.3, 3.5}, {3.8, 12.6, 14.3, 33.0, 8.2, 8.6}}},
       {"cmu_mocap/m21_reduced_60fps/female-walk.bvh",
        "m21_walk.bvh",
        0,

@@ -300,3 +300,13 @@ TEST_CASE("joint map: engine conventions (Mixamo, Unreal, Godot, Blender, UpperA
              {"left_foot", "Bip01 L Toe0"},
              {"left_collar", "Bip01 L Clavicle"}});
 }
+
+TEST_CASE("joint map: a skeleton with no known names gets every required joint listed, uncut") {
+  upe::JointMap m;
+  const upe::Status st = upe::map_joints_by_name(named({{"Bone", nullptr}, {"Bone.001", "Bone"}}), {}, m);
+  CHECK(st.code() == upe::ErrorCode::unknown_joint);
+  CHECK(std::string(st.message()) ==
+        "joint map: 15 required joints unmapped: pelvis, left_hip, right_hip, left_knee, right_knee, left_ankle, "
+        "right_ankle, neck, head, left_shoulder, right_shoulder, left_elbow, right_elbow, left_wrist, right_wrist "
+        "(add overrides)");
+}

@@ -89,7 +89,9 @@ enum class ErrorCode : int {
 // building an error never allocates (it may be produced on the per-frame path).
 class [[nodiscard]] Status {
  public:
-  static constexpr int kMessageCapacity = 200;
+  // Room for the longest message upe builds (the joint-map error naming all 15
+  // required anchor joints, ~225 characters); longer ones are cut, never overflow.
+  static constexpr int kMessageCapacity = 256;
 
   Status() = default;
 

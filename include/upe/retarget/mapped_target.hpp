@@ -48,6 +48,7 @@
 
 #include "upe/fk.hpp"
 #include "upe/ik/ik_refiner.hpp"
+#include "upe/ik/leg_ik.hpp"
 #include "upe/retarget/foot_lock.hpp"
 #include "upe/retarget/joint_map.hpp"
 #include "upe/retarget/model.hpp"
@@ -123,6 +124,7 @@ struct MappedTargetOptions {
   bool foot_contacts = true;
   int contact_release_frames = 6;
   float contact_leash = 0.3f;  // x the character's root height (see RetargetOptions::contact_leash)
+  bool leg_ik = true;          // planted ankles exactly on their pins after the refiner (RetargetOptions::leg_ik)
 };
 
 class MappedTargetContext {
@@ -212,6 +214,12 @@ class MappedTargetContext {
     c.scratch_.resize(B * (Z + P));
     c.targets_.resize(n);
     c.fk_pos_.resize(n);
+    c.fk_rot_.resize(n);
+    for (int side = 0; side < 2; ++side) {
+      const LegChain leg{c.map_.joint[1 + side], c.map_.joint[4 + side], c.map_.joint[7 + side],
+                         c.map_.joint[10 + side]};
+      if (leg_chain_valid(c.skel_, leg)) c.legs_[side] = leg;
+    }
     c.prev_rot_.resize(B * n);
     c.prev_root_.resize(B);
     c.frame_.resize(B);
@@ -300,7 +308,8 @@ class MappedTargetContext {
         const glm::vec3 q = size_ * glm::vec3(A[3 * a], A[3 * a + 1], A[3 * a + 2]);
         targets_[static_cast<std::size_t>(j)] = denormalise_point(f, q);
       }
-      if (options_.foot_contacts) apply_foot_locks(b, first, m.contacts);
+      uint32_t planted = 0;
+      if (options_.foot_contacts) planted = apply_foot_locks(b, first, m.contacts);
       timing_.root += since(t);
       t = now();
       glm::quat* R = local_rotations.data() + b * n_;
@@ -323,7 +332,8 @@ class MappedTargetContext {
       const IkRefiner& r = first ? first_refiner_ : refiner_;
       UPE_TRY(r.run(ik_ctx_, targets_, Span<glm::quat>(R, n_), root_t, &res));
       if (b < kMaxResults) results_[b] = res;
-      for (std::size_t j = 0; j < n_; ++j) prev[j] = R[j];
+      for (std::size_t j = 0; j < n_; ++j) prev[j] = R[j];  // warm start: the refiner's own solution
+      if (options_.leg_ik && planted != 0) UPE_TRY(pin_legs(R, root_t, planted));
       prev_root_[b] = root_t;
       root_translations[b] = root_t;
       started_[b] = 1;
@@ -336,9 +346,11 @@ class MappedTargetContext {
   static constexpr std::size_t kMaxResults = 64;
   static constexpr std::size_t kFeet = 4;  // anchor 7, 8, 10, 11: ankles, toe bases (RootMotion::contacts bits)
   // targets_ are world positions here.
-  void apply_foot_locks(std::size_t b, bool first, uint32_t bits) {
+  // Returns the bits of the feet planted (pinned) this frame.
+  [[nodiscard]] uint32_t apply_foot_locks(std::size_t b, bool first, uint32_t bits) {
     static constexpr int kAnchor[kFeet] = {7, 8, 10, 11};
     const int n = options_.contact_release_frames;
+    uint32_t planted = 0;
     for (std::size_t k = 0; k < kFeet; ++k) {
       const int j = map_.joint[kAnchor[k]];
       if (j < 0) continue;
@@ -348,7 +360,22 @@ class MappedTargetContext {
       const glm::vec3 want =
           foot_lock_step(L, predicted, (bits & (1u << k)) != 0, n, options_.contact_leash * root_height_);
       targets_[static_cast<std::size_t>(j)] = want;
+      if (L.locked) planted |= 1u << k;
     }
+    return planted;
+  }
+
+  // Planted ankles onto their pins, the foot aimed at a planted toe (leg_ik.hpp).
+  [[nodiscard]] Status pin_legs(glm::quat* R, const glm::vec3& root, uint32_t planted) {
+    for (int side = 0; side < 2; ++side) {
+      const LegChain& c = legs_[side];
+      const bool ankle = (planted & (1u << side)) != 0, toe = c.toe >= 0 && (planted & (1u << (2 + side))) != 0;
+      if (c.hip < 0 || !ankle) continue;  // a toe-only contact keeps the refiner's leg
+      UPE_TRY(solve_leg(skel_, c, targets_[static_cast<std::size_t>(c.ankle)],
+                        toe ? &targets_[static_cast<std::size_t>(c.toe)] : nullptr, root, Span<glm::quat>(R, n_),
+                        fk_pos_, fk_rot_));
+    }
+    return Status::ok();
   }
 
   using Clock = std::chrono::steady_clock;
@@ -367,7 +394,8 @@ class MappedTargetContext {
   double rest_facing_ = 0.0;
   std::vector<float> anchor_offsets_, proj_, dec_in_, anchor_, scratch_;
   std::vector<glm::vec3> rest_pos_, targets_, fk_pos_, prev_root_;
-  std::vector<glm::quat> prev_rot_;
+  std::vector<glm::quat> prev_rot_, fk_rot_;
+  LegChain legs_[2];  // left, right (hip = -1: not a chain, no leg IK)
   std::vector<RootFrame> frame_;
   std::vector<unsigned char> started_;
   std::vector<FootLock> locks_;

@@ -33,6 +33,7 @@
 
 #include "upe/fk.hpp"
 #include "upe/ik/ik_refiner.hpp"
+#include "upe/ik/leg_ik.hpp"
 #include "upe/motion.hpp"
 #include "upe/retarget/foot_lock.hpp"
 #include "upe/retarget/joint_map.hpp"
@@ -79,6 +80,11 @@ struct RetargetOptions {
   int contact_release_frames = 6;
   float contact_leash = 0.3f;  // x the target's root height: furthest a pin pulls a foot from the prediction
   float foot_weight = 10.0f;
+  // After the refiner, analytic two-bone IK (ik/leg_ik.hpp) puts each planted
+  // ankle exactly on its pin and aims the foot at a planted toe: the refiner
+  // alone leaves the pins off by the residual of the rest of the body, which
+  // adds up to slide over a contact.
+  bool leg_ik = true;
 };
 
 // Microseconds of the last call, summed over the batch.
@@ -146,7 +152,8 @@ class RetargetContext {
       c.src_prev_.resize(B);
       c.src_started_.assign(B, 0);
       if (options.foot_contacts) {
-        find_feet(c.src_skel_, c.src_feet_);
+        LegChain unused[2];
+        find_feet(c.src_skel_, c.src_feet_, unused);
         c.src_foot_prev_.assign(B * kFeet, glm::vec3(0.0f));
         c.src_foot_floor_.assign(B * kFeet, 0.0f);
       }
@@ -189,7 +196,8 @@ class RetargetContext {
       ik.solve_root_translation = false;
       std::vector<float> weights = options.ik_weights;
       if (options.foot_contacts) {
-        find_feet(c.tgt_skel_, c.tgt_feet_);
+        find_feet(c.tgt_skel_, c.tgt_feet_, c.tgt_legs_);
+        c.fk_rot_.resize(c.jt_);
         c.lock_state_.assign(B * kFeet, FootLock());
         if (weights.empty()) {
           weights.assign(c.jt_, 1.0f);
@@ -359,13 +367,16 @@ class RetargetContext {
       if (tgt_->root() != 0) root0 = glm::vec3(q[0], q[1], q[2]);
       if (options_.refine) {
         for (std::size_t j = 0; j < jt_; ++j) targets_[j] = glm::vec3(q[3 * j], q[3 * j + 1], q[3 * j + 2]);
-        if (!lock_state_.empty()) apply_foot_locks(b, f, m.contacts);
+        uint32_t planted = 0;
+        if (!lock_state_.empty()) planted = apply_foot_locks(b, f, m.contacts);
         if (options_.warm_start && tgt_started_[b])
           for (std::size_t j = 0; j < jt_; ++j) R[j] = prev_solution_[b * jt_ + j];
         IkResult res;
         UPE_TRY(refiner_.run(ik_ctx_, targets_, Span<glm::quat>(R, jt_), root0, &res));
         if (b < kMaxResults) ik_results_[b] = res;
+        // The warm start keeps the refiner's solution; leg IK is applied on top each frame.
         for (std::size_t j = 0; j < jt_; ++j) prev_solution_[b * jt_ + j] = R[j];
+        if (options_.leg_ik && planted != 0) UPE_TRY(pin_legs(R, root0, planted));
       }
       tgt_started_[b] = 1;
       timing_.refine += since(t);
@@ -523,12 +534,38 @@ class RetargetContext {
 
   static constexpr std::size_t kFeet = 4;  // left/right ankle, left/right toe base (anchor 7, 8, 10, 11)
 
-  static void find_feet(const Skeleton& s, int (&feet)[kFeet]) {
+  // Feet, and the legs they end (left, right: hip, knee, ankle, toe; a leg
+  // that is not a chain in `s` gets hip = -1 and no leg IK).
+  static void find_feet(const Skeleton& s, int (&feet)[kFeet], LegChain (&legs)[2]) {
     JointMap m;
     for (int& f : feet) f = -1;
+    legs[0] = legs[1] = LegChain();
     if (!map_joints_by_name(s, {}, m).is_ok()) return;
     const int anchor[kFeet] = {7, 8, 10, 11};
     for (std::size_t k = 0; k < kFeet; ++k) feet[k] = m.joint[anchor[k]];
+    for (int side = 0; side < 2; ++side) {
+      LegChain c{m.joint[1 + side], m.joint[4 + side], m.joint[7 + side], m.joint[10 + side]};
+      if (leg_chain_valid(s, c)) legs[side] = c;
+    }
+  }
+
+  // Planted feet (bits of apply_foot_locks) onto their pins, after the refiner.
+  [[nodiscard]] Status pin_legs(glm::quat* R, const glm::vec3& root0, uint32_t planted) {
+    for (int side = 0; side < 2; ++side) {
+      const LegChain& c = tgt_legs_[side];
+      const bool ankle = (planted & (1u << side)) != 0, toe = c.toe >= 0 && (planted & (1u << (2 + side))) != 0;
+      if (c.hip < 0 || (!ankle && !toe)) continue;
+      glm::vec3 ankle_target = targets_[static_cast<std::size_t>(c.ankle)];
+      if (!ankle) {  // only the toe is down (heel lifting): move the ankle with it
+        FkJob fk{&tgt_skel_, 1, Span<const glm::quat>(R, jt_), Span<const glm::vec3>(&root0, 1), {}, fk_pos_, {}};
+        UPE_TRY(fk.run());
+        ankle_target = fk_pos_[static_cast<std::size_t>(c.ankle)] + targets_[static_cast<std::size_t>(c.toe)] -
+                       fk_pos_[static_cast<std::size_t>(c.toe)];
+      }
+      UPE_TRY(solve_leg(tgt_skel_, c, ankle_target, toe ? &targets_[static_cast<std::size_t>(c.toe)] : nullptr, root0,
+                        Span<glm::quat>(R, jt_), fk_pos_, fk_rot_));
+    }
+    return Status::ok();
   }
 
   // Source side: planted-foot bits of character b this frame (world joints of b).
@@ -556,7 +593,9 @@ class RetargetContext {
 
   // Target side: moves the refiner targets of planted feet onto their locks.
   // targets_ hold the normalised-frame targets of character b, f its root frame.
-  void apply_foot_locks(std::size_t b, const RootFrame& f, uint32_t bits) {
+  // Returns the bits of the feet that are planted (pinned) this frame.
+  [[nodiscard]] uint32_t apply_foot_locks(std::size_t b, const RootFrame& f, uint32_t bits) {
+    uint32_t planted = 0;
     const glm::vec3 shift = tgt_->root() != 0 ? targets_[static_cast<std::size_t>(tgt_->root())] : glm::vec3(0.0f);
     const int n = options_.contact_release_frames;
     for (std::size_t k = 0; k < kFeet; ++k) {
@@ -567,7 +606,9 @@ class RetargetContext {
       const glm::vec3 want =
           foot_lock_step(L, predicted, (bits & (1u << k)) != 0, n, options_.contact_leash * target_root_height_);
       targets_[static_cast<std::size_t>(j)] = glm::vec3(rotate_y(-f.theta, glm::dvec3(want) - f.root)) + shift;
+      if (L.locked) planted |= 1u << k;
     }
+    return planted;
   }
 
   void rotations_from_6d(const float* r6, glm::quat* R) const {
@@ -586,12 +627,14 @@ class RetargetContext {
   float source_root_height_ = 0.0f, target_root_height_ = 0.0f;
   float src_size_ = 1.0f, tgt_size_ = 1.0f;  // character size / module size (normalise_size)
   int src_feet_[kFeet] = {-1, -1, -1, -1}, tgt_feet_[kFeet] = {-1, -1, -1, -1};
+  LegChain tgt_legs_[2];
   std::vector<glm::vec3> src_foot_prev_;
   std::vector<float> src_foot_floor_;
   std::vector<FootLock> lock_state_;
   MlpContext mlp_;
   std::vector<float> scratch_, q_src_, anchor_, latent_, dec_in_, q_tgt_, ik_in_, r6_, ik_offsets_, proj_target_;
   std::vector<glm::vec3> src_world_, targets_, fk_pos_;
+  std::vector<glm::quat> fk_rot_;  // leg IK scratch
   std::vector<glm::quat> prev_solution_;
   std::vector<RootFrame> src_prev_, tgt_frame_;
   std::vector<unsigned char> src_started_, tgt_started_;
