@@ -51,7 +51,11 @@ void run_upe(benchmark::State& state, const RefNet& net, upe::WeightStorage stor
   if (!ok) state.SkipWithError("Mlp::run failed");
   // bf16_dot's compute roofline is the dot-product peak where the instruction
   // exists (elsewhere it runs on the FMA kernel).
+#if defined(UPE_KERNELS_HAVE_BF16_DOT)
   const double peak = storage == upe::WeightStorage::bf16_dot ? limits().dot_gflops : 0.0;
+#else
+  const double peak = 0.0;
+#endif
   set_mlp_counters(state, net, batch, double(mlp.packed_weight_bytes()), cold,
                    std::string("upe ") + upe::Mlp::backend_name() + " " + upe::storage_name(storage), peak);
 }

@@ -1,8 +1,7 @@
-#!/ usr / bin / python3
-""
-    "Plot and tabulate upe's MLP benchmark JSON.
+#!/usr/bin/python3
+"""Plot and tabulate upe's MLP benchmark JSON.
 
-    / usr / bin / python3 benchmarks / plot.py results/*.json --png benchmarks/mlp_latency.png --table
+    /usr/bin/python3 benchmarks/plot.py results/*.json --png benchmarks/mlp_latency.png --table
 
 Reads one or more --benchmark_format=json (or --benchmark_out) files from the
 upe_bench* binaries. With repetitions it uses the median aggregate, otherwise
@@ -42,20 +41,26 @@ def load_matching(paths, pattern):
 
 
 STAGE_ORDER = ["f", "encoder", "offset_decoder", "offset_proj", "pose_decoder", "g", "ik"]
+STORAGE_ORDER = ["f32", "f16", "bf16", "bf16-dot"]
+
+
+def impl_key(impl):
+    """upe first, by storage (f32, f16, bf16, bf16-dot), then the peers."""
+    storage = next((s for s in reversed(STORAGE_ORDER) if impl.endswith("-" + s)), "")
+    return (not impl.startswith("upe"), STORAGE_ORDER.index(storage) if storage else 9, impl)
 
 
 def stage_table(paths, out):
     """One row per stage, batch and cache: µs per sample of every impl, upe's
     x bound (its own roofline) and the peers as a ratio to upe's fastest."""
     rows = load_matching(paths, STAGE)
-    order = ["f32", "f16", "bf16", "bf16-dot"]
-    impls = sorted({k[1] for k in rows}, key=lambda i: (not i.startswith("upe"), next(
-        (n for n, s in enumerate(order) if i.endswith("-" + s) and not (s == "bf16" and i.endswith("dot"))), 9), i))
+    impls = sorted({k[1] for k in rows}, key=impl_key)
     upe = [i for i in impls if i.startswith("upe")]
     peers = [i for i in impls if not i.startswith("upe")]
     out.write("| stage | batch | cache | " + " | ".join(i.replace("upe-", "") for i in impls) +
-              " | upe x bound | " + " | ".join(f"{p.split('-')[0]} / upe" for p in peers) + " |\n")
-    out.write("|---|---:|---|" + "---:|" * len(impls) + "---|" + "---:|" * len(peers) + "\n")
+              " | upe x bound | " + " | ".join(f"{p.split('-')[0]} / upe f32" for p in peers) +
+              " | " + " | ".join(f"{p.split('-')[0]} / upe best" for p in peers) + " |\n")
+    out.write("|---|---:|---|" + "---:|" * len(impls) + "---|" + "---:|" * (2 * len(peers)) + "\n")
     stages = sorted({k[0] for k in rows}, key=lambda n: STAGE_ORDER.index(n) if n in STAGE_ORDER else 99)
     for cache in ("hot", "cold"):
         for batch in sorted({int(k[2]) for k in rows}):
@@ -65,14 +70,17 @@ def stage_table(paths, out):
                     continue
                 t = {i: r["us_per_sample"] for i, r in got.items() if r}
                 best = min((t[i] for i in upe if i in t), default=None)
+                f32 = next((t[i] for i in upe if i in t and i.endswith("-f32")), None)
                 cells = [f"{t[i]:.2f}" if i in t else "" for i in impls]
                 xb = "/".join(f"{got[i]['x_bound']:.2f}" for i in upe if got.get(i))
-                ratios = [f"{t[p] / best:.2f}" if p in t and best else "" for p in peers]
+                ratios = [f"{t[p] / f32:.2f}" if p in t and f32 else "" for p in peers]
+                ratios += [f"{t[p] / best:.2f}" if p in t and best else "" for p in peers]
                 out.write(f"| {st} | {batch} | {cache} | " + " | ".join(cells) + f" | {xb} | " +
                           " | ".join(ratios) + " |\n")
 
 
 def retarget_table(paths, out):
+    """End-to-end per-character time and its stages (RetargetContext timing, wall clock)."""
     rows = load_matching(paths, RETARGET)
     keys = ["fk_norm_us", "f_us", "enc_us", "dec_us", "g_us", "ik_net_us", "refine_us"]
     out.write("| weights | batch | cache | µs per character | " + " | ".join(k[:-3] for k in keys) +
@@ -80,7 +88,7 @@ def retarget_table(paths, out):
     out.write("|---|---:|---|---:|" + "---:|" * len(keys) + "---:|\n")
     for cache in ("hot", "cold"):
         for batch in ("1", "64"):
-            for storage in ("f32", "bf16", "bf16-dot"):
+            for storage in STORAGE_ORDER:
                 r = rows.get((storage, batch, cache))
                 if r is None:
                     continue
@@ -156,14 +164,15 @@ def plot(rows, png):
                 ax.plot([p[0] for p in pts], [p[1] for p in pts], linestyle=ls, marker=mk, color=c, mfc=fill,
                         ms=7 if cache == "cold" else 5, label=f"{impl} ({cache})")
     # The roofline per sample for the f32 and 16-bit weight sizes (hot).
-    for storage, ls in (("f32", (0, (1, 3))), ("f16", (0, (5, 5)))):
+    names = {"f32": "f32 weights", "f16": "16-bit weights", "bf16-dot": "bf16-dot (dot-product peak)"}
+    for storage, ls in (("f32", (0, (1, 3))), ("f16", (0, (5, 5))), ("bf16-dot", (0, (3, 1, 1, 1)))):
         first = rows[next(iter(rows))]["_file"]  # the first file given (the native run)
         impl = next((i for (i, _, _), r in rows.items()
                      if i.startswith("upe") and i.endswith(storage) and r["_file"] == first), None)
         if impl:
             pts = sorted((b, r["bound_us"]) for (i, b, k), r in rows.items() if i == impl and k == "hot")
             ax.plot([p[0] for p in pts], [p[1] for p in pts], color="grey", ls=ls, lw=1,
-                    label=f"roofline bound, {'f32' if storage == 'f32' else '16-bit'} weights (hot)")
+                    label=f"roofline bound, {names[storage]} (hot)")
     ax.set_xscale("log", base=2)
     ax.set_yscale("log")
     ax.set_xticks([1, 4, 16, 64])
@@ -185,11 +194,11 @@ def main():
     ap.add_argument("--stages", action="store_true", help="print a markdown table of the stage cases")
     ap.add_argument("--retarget", action="store_true", help="print a markdown table of the end-to-end cases")
     args = ap.parse_args()
-    if args.stages:
-        stage_table(args.json, sys.stdout)
-    if args.retarget:
-        retarget_table(args.json, sys.stdout)
     if args.stages or args.retarget:
+        if args.stages:
+            stage_table(args.json, sys.stdout)
+        if args.retarget:
+            retarget_table(args.json, sys.stdout)
         return
     rows, contexts = load(args.json)
     if not rows:
