@@ -49,8 +49,8 @@ void run_upe(benchmark::State& state, const RefNet& net, upe::WeightStorage stor
     benchmark::DoNotOptimize(y.data());
   });
   if (!ok) state.SkipWithError("Mlp::run failed");
-  // bf16_dot's compute roofline is the dot-product peak where the instruction
-  // exists (elsewhere it runs on the FMA kernel).
+    // bf16_dot's compute roofline is the dot-product peak where the instruction
+    // exists (elsewhere it runs on the FMA kernel).
 #if defined(UPE_KERNELS_HAVE_BF16_DOT)
   const double peak = storage == upe::WeightStorage::bf16_dot ? limits().dot_gflops : 0.0;
 #else

@@ -57,9 +57,9 @@ def stage_table(paths, out):
     impls = sorted({k[1] for k in rows}, key=impl_key)
     upe = [i for i in impls if i.startswith("upe")]
     peers = [i for i in impls if not i.startswith("upe")]
-    out.write("| stage | batch | cache | " + " | ".join(i.replace("upe-", "") for i in impls) +
-              " | upe x bound | " + " | ".join(f"{p.split('-')[0]} / upe f32" for p in peers) +
-              " | " + " | ".join(f"{p.split('-')[0]} / upe best" for p in peers) + " |\n")
+    ratio_names = [f"{p.split('-')[0]} / upe f32" for p in peers] + [f"{p.split('-')[0]} / upe best" for p in peers]
+    out.write("| stage | batch | cache | " + " | ".join(i.replace("upe-", "") for i in impls) + " | upe x bound |" +
+              "".join(f" {n} |" for n in ratio_names) + "\n")
     out.write("|---|---:|---|" + "---:|" * len(impls) + "---|" + "---:|" * (2 * len(peers)) + "\n")
     stages = sorted({k[0] for k in rows}, key=lambda n: STAGE_ORDER.index(n) if n in STAGE_ORDER else 99)
     for cache in ("hot", "cold"):
@@ -75,8 +75,8 @@ def stage_table(paths, out):
                 xb = "/".join(f"{got[i]['x_bound']:.2f}" for i in upe if got.get(i))
                 ratios = [f"{t[p] / f32:.2f}" if p in t and f32 else "" for p in peers]
                 ratios += [f"{t[p] / best:.2f}" if p in t and best else "" for p in peers]
-                out.write(f"| {st} | {batch} | {cache} | " + " | ".join(cells) + f" | {xb} | " +
-                          " | ".join(ratios) + " |\n")
+                out.write(f"| {st} | {batch} | {cache} | " + " | ".join(cells) + f" | {xb} |" +
+                          "".join(f" {r} |" for r in ratios) + "\n")
 
 
 def retarget_table(paths, out):

@@ -78,15 +78,7 @@ int main(int argc, char** argv) {
     else if (a == "--storage") {
       const std::string v = next();
       load.convert = true;
-      if (v == "f32")
-        load.storage = upe::WeightStorage::f32;
-      else if (v == "f16")
-        load.storage = upe::WeightStorage::f16;
-      else if (v == "bf16")
-        load.storage = upe::WeightStorage::bf16;
-      else if (v == "bf16-dot")
-        load.storage = upe::WeightStorage::bf16_dot;
-      else {
+      if (!upe::storage_from_name(v, load.storage)) {
         std::fprintf(stderr, "upe-eval: --storage takes f32, f16, bf16 or bf16-dot, not '%s'\n", v.c_str());
         return 2;
       }

@@ -6,10 +6,12 @@
 //                [--start F] [--frames N] [--step K]     clip: frames F, F+K, ... (N of them)
 //                [--map anchor=joint]... [--map-file FILE]  name-mapping overrides (module-less targets)
 //                [--sheet OUT.png] [--columns C]          contact sheet: source and target over C frames
+//                [--storage f32|f16|bf16|bf16-dot]        re-encode every network's weights at load
 //
 // Modules: every topology module (*.upew, kind "topology") in --models
 // (default models/) is loaded; the source and the target each pick the module
-// whose SKEL joint names and parents equal theirs. The target's own rest
+// whose SKEL joint names and parents equal theirs (of two, the one stored
+// like the core: models/ ships m21 both as f32 and bf16). The target's own rest
 // offsets (its proportions) are used by the IK network and the refiner.
 // A target without a module (every glTF character shipped in tests/data, any
 // other rig) is decoded through the anchor: its joints are mapped to the
@@ -103,6 +105,7 @@ int main(int argc, char** argv) {
   std::vector<std::pair<std::string, std::string>> overrides;
   bool refine = true, contacts = true;
   int max_frames = -1, start = 0, step = 1, columns = 6;
+  upe::WeightLoadOptions load;  // --storage
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string { return i + 1 < argc ? argv[++i] : std::string(); };
@@ -130,6 +133,13 @@ int main(int argc, char** argv) {
       columns = std::max(1, std::atoi(next().c_str()));
     } else if (a == "--map-file") {
       map_file = next();
+    } else if (a == "--storage") {
+      const std::string v = next();
+      load.convert = true;
+      if (!upe::storage_from_name(v, load.storage)) {
+        std::fprintf(stderr, "upe-retarget: --storage takes f32, f16, bf16 or bf16-dot, not '%s'\n", v.c_str());
+        return 2;
+      }
     } else if (a == "--map") {
       std::pair<std::string, std::string> o;
       if (!parse_override(next(), o)) {
@@ -149,7 +159,7 @@ int main(int argc, char** argv) {
                  "usage: upe-retarget SOURCE.bvh --to TARGET.(bvh|glb|gltf) -o OUT.(bvh|glb|gltf) [--models DIR]\n"
                  "       [--core FILE] [--no-refine] [--no-contacts] [--start F] [--frames N] [--step K] [--map "
                  "anchor=joint]...\n"
-                 "       [--map-file FILE] [--sheet OUT.png] [--columns C]\n");
+                 "       [--map-file FILE] [--sheet OUT.png] [--columns C] [--storage f32|f16|bf16|bf16-dot]\n");
     return 2;
   }
   if (!map_file.empty()) {
@@ -191,7 +201,7 @@ int main(int argc, char** argv) {
       core_path = models + "/core.upew";
   }
   upe::CoreModel core;
-  if (auto st = upe::CoreModel::load_file(core_path.c_str(), core); !st) return fail(core_path, st);
+  if (auto st = upe::CoreModel::load_file(core_path.c_str(), core, load); !st) return fail(core_path, st);
   std::vector<std::unique_ptr<upe::TopologyModel>> modules;
   std::vector<std::unique_ptr<upe::PresetModel>> presets;
   for (const std::string& f : upew_files(models)) {
@@ -200,19 +210,22 @@ int main(int argc, char** argv) {
     if (!upe::read_file_bytes(f.c_str(), bytes) || !upe::WeightsFile::parse(bytes, wf)) continue;
     if (wf.module_kind() == "preset" && wf.core_id() == core.core_id()) {
       auto p = std::make_unique<upe::PresetModel>();
-      if (auto st = upe::PresetModel::load(wf, core, *p); !st) return fail(f, st);
+      if (auto st = upe::PresetModel::load(wf, core, *p, load); !st) return fail(f, st);
       presets.push_back(std::move(p));
       continue;
     }
     if (wf.module_kind() != "topology") continue;
     auto m = std::make_unique<upe::TopologyModel>();
-    if (auto st = upe::TopologyModel::load(wf, core, *m); !st) return fail(f, st);
+    if (auto st = upe::TopologyModel::load(wf, core, *m, load); !st) return fail(f, st);
     modules.push_back(std::move(m));
   }
   auto pick = [&](const upe::Skeleton& s) -> const upe::TopologyModel* {
+    const upe::TopologyModel* found = nullptr;
     for (const auto& m : modules)
-      if (m->skeleton().names == s.names && m->skeleton().parents == s.parents) return m.get();
-    return nullptr;
+      if (m->skeleton().names == s.names && m->skeleton().parents == s.parents &&
+          (found == nullptr || m->f().storage() == core.encoder().storage()))
+        found = m.get();
+    return found;
   };
   // Source clip.
   upe::Skeleton src_skel;

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <string_view>
 #include <type_traits>
 
 namespace upe {
@@ -30,6 +31,16 @@ using storage_element_t = std::conditional_t<S == WeightStorage::f32, float, std
          : s == WeightStorage::f16  ? "f16"
          : s == WeightStorage::bf16 ? "bf16"
                                     : "bf16-dot";
+}
+
+// The inverse of storage_name (for tools' command lines); false for anything else.
+[[nodiscard]] inline bool storage_from_name(std::string_view name, WeightStorage& out) {
+  for (WeightStorage s : {WeightStorage::f32, WeightStorage::f16, WeightStorage::bf16, WeightStorage::bf16_dot})
+    if (name == storage_name(s)) {
+      out = s;
+      return true;
+    }
+  return false;
 }
 
 }  // namespace upe
