@@ -201,6 +201,16 @@ const std::vector<double>& reference(const RefNet& net, upe::WeightStorage stora
   return cache.emplace(key, std::move(out)).first->second;
 }
 
+bool peer_supports(benchmark::State& state, const RefNet& net) {
+  for (const RefLayer& l : net.layers)
+    if (l.act.kind != upe::Activation::relu && l.act.kind != upe::Activation::silu &&
+        l.act.kind != upe::Activation::linear) {
+      state.SkipWithError("activation not written for the peers");
+      return false;
+    }
+  return true;
+}
+
 double max_error(const float* got, const std::vector<double>& ref) {
   double worst = 0.0;
   for (std::size_t i = 0; i < ref.size(); ++i) {

@@ -108,6 +108,9 @@ struct MlpImpl {
   std::string name;  // e.g. "upe-avx512-f16", "eigen-avx512-f32", "torch-f32"
   std::function<void(benchmark::State&, const RefNet&, int, bool)> run;
 };
+// For the peers, which implement relu, silu and linear: false (and
+// SkipWithError) for a network with another activation.
+bool peer_supports(benchmark::State& state, const RefNet& net);
 void add_upe_impls(std::vector<MlpImpl>& impls);
 void add_eigen_impls(std::vector<MlpImpl>& impls);
 void add_torch_impls(std::vector<MlpImpl>& impls);

@@ -72,12 +72,7 @@ struct EigenMlp {
 };
 
 void run_eigen(benchmark::State& state, const RefNet& ref, int batch, bool cold) {
-  for (const RefLayer& l : ref.layers)
-    if (l.act.kind != upe::Activation::relu && l.act.kind != upe::Activation::silu &&
-        l.act.kind != upe::Activation::linear) {
-      state.SkipWithError("activation not written for the Eigen peer");
-      return;
-    }
+  if (!peer_supports(state, ref)) return;
   EigenMlp net(ref, batch);
   const std::vector<float>& x = input(ref, batch);
   if (!check_peer_output(state, net.run(x.data(), batch), ref, batch)) return;

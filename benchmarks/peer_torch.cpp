@@ -54,12 +54,7 @@ int single_thread() {
 }
 
 void run_torch(benchmark::State& state, const RefNet& ref, int batch, bool cold) {
-  for (const RefLayer& l : ref.layers)
-    if (l.act.kind != upe::Activation::relu && l.act.kind != upe::Activation::silu &&
-        l.act.kind != upe::Activation::linear) {
-      state.SkipWithError("activation not written for the LibTorch peer");
-      return;
-    }
+  if (!peer_supports(state, ref)) return;
   static const int blas_threads = single_thread();
   c10::InferenceMode guard;
   const TorchMlp net(ref);

@@ -99,22 +99,11 @@ def retarget_table(paths, out):
 def load(paths):
     """{(impl, batch, cache): row} plus the machine context of each file; every
     row also records which file (which binary's run) it came from."""
-    rows, contexts = {}, []
+    contexts = []
     for path in paths:
         with open(path) as f:
-            data = json.load(f)
-        contexts.append((path, data.get("context", {})))
-        have_median = any(b.get("aggregate_name") == "median" for b in data["benchmarks"])
-        for b in data["benchmarks"]:
-            if have_median and b.get("aggregate_name") != "median":
-                continue
-            if not have_median and b.get("run_type") == "aggregate":
-                continue
-            m = NAME.match(b.get("run_name", b["name"]))
-            if not m or b.get("error_occurred"):
-                continue
-            b["_file"] = path
-            rows[(m.group(1), int(m.group(2)), m.group(3))] = b
+            contexts.append((path, json.load(f).get("context", {})))
+    rows = {(impl, int(batch), cache): r for (impl, batch, cache), r in load_matching(paths, NAME).items()}
     return rows, contexts
 
 
