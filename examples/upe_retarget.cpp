@@ -13,8 +13,9 @@
 // whose SKEL joint names and parents equal theirs (of two, the one stored
 // like the core: models/ ships m21 both as f32 and bf16). The target's own rest
 // offsets (its proportions) are used by the IK network and the refiner.
-// A target without a module (every glTF character shipped in tests/data, any
-// other rig) is decoded through the anchor: its joints are mapped to the
+// A target without a module (every glTF character shipped in tests/data: their
+// modules in models/ are in the bind-pose form of MODULE_CONTRACT.md 3.1, which
+// this tool does not convert yet; any other rig) is decoded through the anchor: its joints are mapped to the
 // anchor joints by name (joint_map.hpp's patterns plus --map / --map-file
 // overrides), the pose decoder runs under the character's proportions and the
 // gradient IK refiner solves the character's rotations and root translation
@@ -219,12 +220,20 @@ int main(int argc, char** argv) {
     if (auto st = upe::TopologyModel::load(wf, core, *m, load); !st) return fail(f, st);
     modules.push_back(std::move(m));
   }
+  // glTF character modules (bind-pose form, MODULE_CONTRACT.md 3.1) are not
+  // picked: their rotations would need the bind-pose conversion, so those
+  // characters go through the anchor + refiner like any module-less rig.
   auto pick = [&](const upe::Skeleton& s) -> const upe::TopologyModel* {
     const upe::TopologyModel* found = nullptr;
-    for (const auto& m : modules)
-      if (m->skeleton().names == s.names && m->skeleton().parents == s.parents &&
-          (found == nullptr || m->f().storage() == core.encoder().storage()))
-        found = m.get();
+    for (const auto& m : modules) {
+      if (m->skeleton().names != s.names || m->skeleton().parents != s.parents) continue;
+      if (m->gltf_bind_form()) {
+        std::printf("module %s matches but is a glTF bind-pose module (not converted here): decoding without it\n",
+                    m->name().c_str());
+        continue;
+      }
+      if (found == nullptr || m->f().storage() == core.encoder().storage()) found = m.get();
+    }
     return found;
   };
   // Source clip.

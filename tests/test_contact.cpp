@@ -14,7 +14,7 @@
 // horizontal path length over the run, reported next to s * the source's own.
 //
 // Measured with models/ as shipped (numbers below, at the bounds), bounds with margin. Foot contacts
-// (RetargetOptions::foot_contacts) are on: without them the cmu_mb walk slides 26 cm per contact.
+// (RetargetOptions::foot_contacts) and leg IK are on.
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -102,13 +102,13 @@ TEST_CASE("contact: a walk onto a much shorter and a much taller skeleton keeps 
     // for the module-less (mapped by name) decode of the same target: height error mean, slide mean.
     double bounds[3][6];
   };
-  // Measured (models/ of 2026-12-12 12:25, 4-minute topology modules; contacts, refiner and leg IK on, 30 Hz):
-  //   cmu_mb walk_trial_unidentified (117 frames, 9 contacts): x1 1.97 / 6.44, 7.31 / 16.88 (source's own
-  //   slide 2.78; 9.46 / 24.47 without leg IK, 26 without foot contacts), mapped 4.21, 4.42 (5.99 without
-  //   leg IK); x0.6 1.18 / 3.87, 4.38 / 10.13, mapped 2.52, 2.65; x1.5 2.96 / 9.67, 10.96 / 25.31, mapped
-  //   6.31, 6.63. Planted
-  //   ankles stay exactly on their pins; what slides is the pin itself, dragged by the leash when the weak
-  //   cmu_mb module's prediction runs more than 0.3 x root height away (its MLP IK is off by 4.6 cm).
+  // Measured (models/ of 2026-12-12 15:10: cmu_mb is the second-round module, 6 more minutes with f/g pose
+  // augmentation; contacts, refiner and leg IK on, 30 Hz):
+  //   cmu_mb walk_trial_unidentified (117 frames, 9 contacts): x1 1.22 / 3.83, 0.74 / 1.51 (source's own
+  //   slide 2.78), mapped 3.23, 1.18; x0.6 0.73 / 2.30, 0.44 / 0.91, mapped 1.94, 0.71; x1.5 1.84 / 5.75,
+  //   1.10 / 2.27, mapped 4.85, 1.76. With the first-round cmu_mb module (IK off by 4.6 cm) the slide was
+  //   7.31 cm per contact with leg IK and 9.46 without: the pins held, but the leash dragged them after
+  //   predictions more than 0.3 x root height away.
   //   m21 female-walk (125 frames, 8 contacts): x1 1.77 / 3.82, 1.21 / 1.99 (source 3.08), mapped 0.72,
   //   1.10; x0.6 1.06 / 2.29, 0.73 / 1.19, mapped 0.43, 0.66; x1.5 2.65 / 5.73, 1.82 / 2.98, mapped 1.08, 1.65.
   // Bounds: about 1.3x those.
@@ -116,7 +116,7 @@ TEST_CASE("contact: a walk onto a much shorter and a much taller skeleton keeps 
       {"cmu_mocap/mb_friendly_2010/walk_trial_unidentified.bvh",
        "../../examples/data/cmu_mb_walk_02_01.bvh",
        1,
-       {{2.6, 8.4, 9.5, 22.0, 5.5, 5.8}, {1.5, 5.0, 5.7, 13.2, 3.3, 3.5}, {3.8, 12.6, 14.3, 33.0, 8.2, 8.6}}},
+       {{1.6, 5.0, 1.0, 2.0, 4.2, 1.6}, {1.0, 3.0, 0.6, 1.2, 2.6, 1.0}, {2.4, 7.5, 1.5, 3.0, 6.3, 2.3}}},
       {"cmu_mocap/m21_reduced_60fps/female-walk.bvh",
        "m21_walk.bvh",
        0,

@@ -43,22 +43,22 @@ const Take kTakes[] = {
 };
 
 // Measured per pair (source -> target): bone direction error (deg) and cycle error (cm), models/ of
-// 2026-12-12 12:25 (4-minute topology modules); the bounds are about 1.3x + 1. The daz module was trained on
-// dance takes and cmu_mb on one take (01_01, 688 frames at 30 Hz): daz -> cmu_mb is the weakest pair.
+// 2026-12-12 15:10 (daz, fair, asf, cmu_mb: the second-round modules with f/g pose augmentation; the others
+// 4-minute modules); the bounds are about 1.3x + 1. The daz module was trained on dance takes and cmu_max on
+// 20 s of motion: daz -> cmu_max is the weakest pair.
 struct PairBound {
   const char* from;
   const char* to;
   double angle_measured, cycle_measured;
 };
 const PairBound kPairBounds[] = {
-    {"cmu_mb", "cmu_max", 10.7, 6.69}, {"cmu_mb", "daz", 19.4, 9.67},    {"cmu_mb", "m21", 9.9, 5.68},
-    {"cmu_mb", "fair", 18.1, 9.46},    {"cmu_max", "cmu_mb", 9.5, 5.77}, {"cmu_max", "daz", 14.2, 5.92},
-    {"cmu_max", "m21", 6.5, 2.19},     {"cmu_max", "fair", 14.0, 5.22},  {"daz", "cmu_mb", 30.2, 41.82},
-    {"daz", "cmu_max", 25.4, 20.57},   {"daz", "m21", 15.6, 13.02},      {"daz", "fair", 15.2, 8.42},
-    {"m21", "cmu_mb", 10.4, 9.84},     {"m21", "cmu_max", 7.8, 6.43},    {"m21", "daz", 12.9, 8.48},
-    {"m21", "fair", 14.1, 8.55},       {"fair", "cmu_mb", 18.6, 21.61},  {"fair", "cmu_max", 25.0, 11.87},
-    {"fair", "daz", 10.9, 6.33},       {"fair", "m21", 15.3, 5.34},
-};
+    {"cmu_mb", "cmu_max", 7.7, 4.14}, {"cmu_mb", "daz", 11.0, 6.24},    {"cmu_mb", "m21", 4.3, 2.53},
+    {"cmu_mb", "fair", 13.1, 6.11},   {"cmu_max", "cmu_mb", 5.5, 1.82}, {"cmu_max", "daz", 11.8, 4.98},
+    {"cmu_max", "m21", 6.4, 2.22},    {"cmu_max", "fair", 13.8, 5.33},  {"daz", "cmu_mb", 10.9, 11.37},
+    {"daz", "cmu_max", 25.4, 20.35},  {"daz", "m21", 15.7, 13.00},      {"daz", "fair", 9.6, 7.17},
+    {"m21", "cmu_mb", 3.6, 2.13},     {"m21", "cmu_max", 7.8, 6.69},    {"m21", "daz", 11.0, 7.68},
+    {"m21", "fair", 12.0, 7.10},      {"fair", "cmu_mb", 4.9, 3.12},    {"fair", "cmu_max", 24.0, 12.26},
+    {"fair", "daz", 4.7, 3.98},       {"fair", "m21", 13.0, 5.71}};
 const PairBound* pair_bound(const char* a, const char* b) {
   for (const PairBound& p : kPairBounds)
     if (std::string(p.from) == a && std::string(p.to) == b) return &p;
@@ -262,18 +262,17 @@ TEST_CASE("cross-skeleton: a source encoded through a preset (no module) vs thro
                     take.convention, preset->name().c_str(), preset->mapped(smap), preset->anchor_joints().size(), ap,
                     am, root_rel);
       MESSAGE(line);
-      // Measured (models/ of 2026-12-12 12:25): take, preset, bone direction error (deg), pose difference (cm).
+      // Measured (models/ of 2026-12-12 15:10): take, preset, bone direction error (deg), pose difference (cm).
       struct PresetBound {
         const char* take;
         const char* preset;
         double angle, diff;
       };
       static const PresetBound kPresetBounds[] = {
-          {"cmu_mb", "body", 4.6, 5.28},  {"cmu_mb", "thumb_index", 3.9, 5.43},  {"cmu_mb", "five_fingers", 4.2, 5.50},
-          {"cmu_max", "body", 6.5, 2.17}, {"cmu_max", "thumb_index", 5.7, 2.04}, {"cmu_max", "five_fingers", 6.1, 2.25},
-          {"daz", "body", 14.6, 1.09},    {"daz", "thumb_index", 14.8, 1.18},    {"daz", "five_fingers", 15.1, 1.14},
-          {"fair", "body", 13.5, 2.01},   {"fair", "thumb_index", 14.9, 2.24},   {"fair", "five_fingers", 14.0, 2.14},
-      };
+          {"cmu_mb", "body", 4.6, 1.74},  {"cmu_mb", "thumb_index", 3.9, 1.86},  {"cmu_mb", "five_fingers", 4.2, 1.75},
+          {"cmu_max", "body", 6.3, 2.17}, {"cmu_max", "thumb_index", 5.7, 2.04}, {"cmu_max", "five_fingers", 6.1, 2.25},
+          {"daz", "body", 14.8, 1.04},    {"daz", "thumb_index", 15.1, 1.15},    {"daz", "five_fingers", 15.3, 1.08},
+          {"fair", "body", 13.5, 1.96},   {"fair", "thumb_index", 15.0, 2.47},   {"fair", "five_fingers", 14.0, 2.28}};
       const PresetBound* pb = nullptr;
       for (const PresetBound& b : kPresetBounds)
         if (std::string(b.take) == take.convention && b.preset == preset->name()) pb = &b;

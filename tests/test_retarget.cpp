@@ -436,3 +436,15 @@ TEST_CASE("retarget: the f32 core and module loaded as bf16 run exactly the ship
   // And the conversion really happened: the f32 network differs from the bf16 one.
   CHECK(run_net(core32.encoder(), anchor, N) != run_net(core16.encoder(), anchor, N));
 }
+
+TEST_CASE("retarget: glTF character modules are marked bind-pose form, BVH modules are not") {
+  const std::string dir = std::string(UPE_TEST_DATA_DIR) + "/../../models/";
+  upe::CoreModel core;
+  REQUIRE(upe::CoreModel::load_file((dir + "core_bf16.upew").c_str(), core).is_ok());
+  upe::TopologyModel cesium, m21;
+  REQUIRE(upe::TopologyModel::load_file((dir + "CesiumMan_bf16.upew").c_str(), core, cesium).is_ok());
+  REQUIRE(upe::TopologyModel::load_file((dir + "m21_bf16.upew").c_str(), core, m21).is_ok());
+  CHECK(cesium.gltf_bind_form());
+  CHECK(cesium.convention() == "CesiumMan");
+  CHECK_FALSE(m21.gltf_bind_form());
+}

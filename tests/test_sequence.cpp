@@ -46,12 +46,12 @@ struct SeqWalk {
   int first;
   double mean, max, rel_mean, mapped_mean;
 };
-// Measured (models/ of 2026-12-12 12:25): cmu_mb walk_trial_unidentified, 86 frames: 5.98 cm (max 33.26,
-// a finger end site), mapped decode 5.82 cm; m21 female-walk, 64 frames: 1.33 cm (max 5.95), mapped 1.62 cm.
-// Bounds about 1.3x.
+// Measured (models/ of 2026-12-12 15:10, cmu_mb the second-round module): cmu_mb walk_trial_unidentified,
+// 86 frames: 1.40 cm (max 9.03; 5.98 / 33.26 with the first-round module), mapped decode 2.16 cm; m21
+// female-walk, 64 frames: 1.35 cm (max 5.66), mapped 1.66 cm. Bounds about 1.3x (+0.3 for the small ones).
 const SeqWalk kSeqWalks[] = {
-    {"cmu_mocap/mb_friendly_2010/walk_trial_unidentified.bvh", "../../examples/data/cmu_mb_walk_02_01.bvh", 1, 7.8,
-     43.0, 7.8, 7.6},
+    {"cmu_mocap/mb_friendly_2010/walk_trial_unidentified.bvh", "../../examples/data/cmu_mb_walk_02_01.bvh", 1, 1.9,
+     12.0, 1.9, 2.9},
     {"cmu_mocap/m21_reduced_60fps/female-walk.bvh", "m21_walk.bvh", 0, 2.0, 8.0, 2.0, 2.5},
 };
 

@@ -30,9 +30,10 @@ struct TrainedModels {
       if (m->name() == n) return m.get();
     return nullptr;
   }
+  // glTF bind-pose modules (MODULE_CONTRACT.md 3.1) are never picked, as in upe-retarget.
   [[nodiscard]] const upe::TopologyModel* for_skeleton(const upe::Skeleton& s) const {
     for (const auto& m : modules)
-      if (m->skeleton().names == s.names && m->skeleton().parents == s.parents) return m.get();
+      if (!m->gltf_bind_form() && m->skeleton().names == s.names && m->skeleton().parents == s.parents) return m.get();
     return nullptr;
   }
 };

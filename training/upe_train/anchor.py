@@ -136,7 +136,11 @@ def _sided(l: Dict[str, str], mirror) -> Dict[str, str]:
     return {**{"left_" + k: v for k, v in l.items()}, **{"right_" + k: mirror(v) for k, v in l.items()}}
 
 
-def _lr(v: str) -> str:  # LeftArm -> RightArm, LThumb -> RThumb, lShldr -> rShldr, lhand -> rhand
+def _lr(v: str) -> str:  # LeftArm -> RightArm, LThumb -> RThumb, lShldr -> rShldr, Foot.L -> Foot.R, leg_L_1 -> leg_R_1
+    if ".L" in v:
+        return v.replace(".L", ".R")
+    if "_L_" in v:
+        return v.replace("_L_", "_R_")
     if v.startswith("Left"):
         return "Right" + v[4:]
     if v[0] in "Ll":
@@ -168,6 +172,42 @@ CONVENTIONS = {
         hip="lfemur", knee="ltibia", ankle="lfoot", foot="ltoes", clavicle="lclavicle", shoulder="lhumerus",
         elbow="lradius", wrist="lwrist", hand_tip="lfingers", thumb="lthumb_end")),
 }
+# glTF characters (upe_train.characters builds their skeletons: the skin's bind pose,
+# IK helper bones dropped, "<Foot>_end" toe tips added where a rig has no toe). The
+# correspondence is by joint name, checked against each bind pose (positions printed by
+# `python3 -m upe_train.characters`). No clavicle joint (CesiumMan, RiggedFigure): the
+# chest joint the arms hang from stands in for it, so the collar is 40% of the way from
+# the chest to the shoulder. A missing hand child / thumb: the hand model's fallbacks.
+GLTF_CONVENTIONS = {
+    "CesiumMan": dict(root="Skeleton_torso_joint_1", neck="Skeleton_neck_joint_1", head="Skeleton_neck_joint_2",
+                      side=dict(hip="leg_joint_L_1", knee="leg_joint_L_2", ankle="leg_joint_L_3", foot="leg_joint_L_5",
+                                clavicle="torso_joint_3", shoulder="Skeleton_arm_joint_L__4_",
+                                elbow="Skeleton_arm_joint_L__3_", wrist="Skeleton_arm_joint_L__2_", hand_tip=None,
+                                thumb=None),
+                      right=dict(hip="leg_joint_R_1", knee="leg_joint_R_2", ankle="leg_joint_R_3", foot="leg_joint_R_5",
+                                 clavicle="torso_joint_3", shoulder="Skeleton_arm_joint_R",
+                                 elbow="Skeleton_arm_joint_R__2_", wrist="Skeleton_arm_joint_R__3_", hand_tip=None,
+                                 thumb=None)),
+    "RiggedFigure": dict(root="torso_joint_1", neck="neck_joint_1", head="neck_joint_2", side=dict(
+        hip="leg_joint_L_1", knee="leg_joint_L_2", ankle="leg_joint_L_3", foot="leg_joint_L_5", clavicle="torso_joint_3",
+        shoulder="arm_joint_L_1", elbow="arm_joint_L_2", wrist="arm_joint_L_3", hand_tip=None, thumb=None),
+        right=dict(hip="leg_joint_R_1", knee="leg_joint_R_2", ankle="leg_joint_R_3", foot="leg_joint_R_5",
+                   clavicle="torso_joint_3", shoulder="arm_joint_R_1", elbow="arm_joint_R_2", wrist="arm_joint_R_3",
+                   hand_tip=None, thumb=None)),
+    "Quaternius_Robot": dict(root="Body", neck="Neck", head="Head", side=dict(
+        hip="UpperLeg.L", knee="LowerLeg.L", ankle="Foot.L", foot="Foot.L_end", clavicle="Shoulder.L",
+        shoulder="UpperArm.L", elbow="LowerArm.L", wrist="Palm2.L", hand_tip="Middle1.L", thumb="Thumb.L")),
+    "Quaternius_Wizard": dict(root="Body", neck="Neck", head="Head", side=dict(
+        hip="UpperLeg.L", knee="LowerLeg.L", ankle="Foot.L", foot="Foot.L_end", clavicle="Shoulder.L",
+        shoulder="UpperArm.L", elbow="LowerArm.L", wrist="Fist.L", hand_tip="Fist1.L", thumb="Thumb2.L")),
+    "Stamenov_girl": dict(root="Root", neck="Neck", head="Head", side=dict(
+        hip="UpperLeg.L", knee="LowerLeg.L", ankle="Foot.L", foot="Foot.L_end", clavicle="Shoulder.L",
+        shoulder="UpperArm.L", elbow="LowerArm.L", wrist="Palm.L", hand_tip=None, thumb=None)),
+}
+GLTF_MARKERS = {"CesiumMan": "Skeleton_torso_joint_1", "RiggedFigure": "arm_joint_L_1",
+                "Quaternius_Robot": "Palm2.L", "Quaternius_Wizard": "Fist.L", "Stamenov_girl": "LowerSpine"}
+CONVENTIONS.update(GLTF_CONVENTIONS)
+
 SOURCE_JOINT_COUNTS = {"cmu_mb": 31, "cmu_max": 31, "daz": 43, "m21": 21, "fair": 27, "asf": 31}  # without end sites
 
 SPINE_FRACTIONS = None  # filled below from the SMPL table
@@ -199,10 +239,15 @@ def identify(names: List[str]) -> str:
         return "m21"
     if "lfemur" in s and "lhumerus" in s and "root" in s:
         return "asf"
+    for conv, marker in GLTF_MARKERS.items():
+        if marker in s:
+            return conv
     raise ValueError(f"unknown skeleton convention ({len(names)} joints: {names[:6]}...)")
 
 
 def _side_map(conv: str, side: str) -> Dict[str, Optional[str]]:
+    if side == "right" and "right" in CONVENTIONS[conv]:  # names that are no mirror image (CesiumMan)
+        return dict(CONVENTIONS[conv]["right"])
     m = CONVENTIONS[conv]["side"]
     return {k: (v if side == "left" or v is None else _lr(v)) for k, v in m.items()}
 

@@ -60,9 +60,11 @@ def export_core(model: models.Core, path: str, dtype: str = "f32") -> int:
     return cid
 
 
-def export_topology(model, data, path: str, core_id: int, dtype: str = "f32", train_dirs=()) -> None:
+def export_topology(model, data, path: str, core_id: int, dtype: str = "f32", train_dirs=(),
+                    extra_values=None) -> None:
     """Writes a topology module (MODULE_CONTRACT.md section 3). ``model`` a
-    topology.TopologyModule, ``data`` its topology.TopoData (clips not needed)."""
+    topology.TopologyModule, ``data`` its topology.TopoData (clips not needed);
+    ``extra_values``: more KVAL entries (glTF characters: section 3.1)."""
     tensors, values = models.export_tensors({"f": model.f, "g": model.g, "ik": model.ik})
     values.update({
         "topology.joints": str(model.joints), "topology.root": str(data.root),
@@ -74,6 +76,7 @@ def export_topology(model, data, path: str, core_id: int, dtype: str = "f32", tr
                      "full local rotations, root in the facing frame",
         "ik.input": "[normalised joints Js*3 | SKEL rest offsets Js*3 with joint 0 zeroed], metres",
     })
+    values.update(extra_values or {})
     norms = model.norms()
     norms["anchor_offsets"] = np.asarray(data.anchor_offsets, np.float32).reshape(-1)
     upe_weights.write(path, tensors, dtype=dtype, module_kind="topology", skeleton_name=data.convention,

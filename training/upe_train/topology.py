@@ -65,6 +65,7 @@ class TopoClip:
     start: np.ndarray  # [3]
     world: np.ndarray  # [F, Js, 3] world joints (for golden files)
     skel_offsets: np.ndarray  # [Js, 3] the file's rest offsets (metres, root's kept)
+    source_Q: Optional[np.ndarray] = None  # derived skeletons: the base take's normalised joints
 
 
 @dataclass
@@ -83,6 +84,22 @@ class TopoData:
     @property
     def joints(self) -> int:
         return len(self.names)
+
+    def anchor_map(self, split: str = "train"):
+        """(W [frames, 22, Js] as (per-clip table [C, 22, Js], clip index per frame [F]),
+        per side (source wrist, source elbow)): the body correspondence of each take
+        (anchor.body_weights at its own rest: the spine weights follow each subject's
+        proportions), in ``arrays(split)`` frame order, for the f/g pose augmentation;
+        None for skeletons without an anchor.CONVENTIONS entry (derived skeletons)."""
+        if self.convention not in anchor.CONVENTIONS:
+            return None
+        cl = [c for c in self.clips if c.split == split]
+        W = np.stack([anchor.body_weights(self.names, self.parents, conventions.rest_positions(self.parents, c.skel_offsets),
+                                          self.convention) for c in cl])
+        idx = np.concatenate([np.full(c.Q.shape[0], i) for i, c in enumerate(cl)])
+        hands = [(anchor.source_joint(self.names, self.convention, s, "wrist"),
+                  anchor.source_joint(self.names, self.convention, s, "elbow")) for s in ("left", "right")]
+        return (torch.from_numpy(W.astype(np.float32)), torch.from_numpy(idx)), hands
 
     def arrays(self, split: str):
         cl = [c for c in self.clips if c.split == split]
@@ -154,37 +171,64 @@ def _file_splits(paths: List[str]) -> Dict[str, str]:
     return out
 
 
-def clip_from_motion(m: bvh.Motion, seed: int, path: str = "", split: str = "train") -> TopoClip:
+def clip_from_motion(m: bvh.Motion, seed: int, path: str = "", split: str = "train",
+                     anchor_from: Optional[bvh.Motion] = None, hips: Optional[tuple] = None) -> TopoClip:
+    """One take as module data. ``anchor_from`` (a derived skeleton's base motion,
+    upe_train.derive: same world positions) supplies the anchor poses and subject
+    offsets, ``hips`` the (left, right) hip indices in ``m``; by default both come
+    from ``m``'s own convention. ``source_Q`` of the clip is then the base take's
+    normalised joints (the source side of the retarget metric)."""
     sk = m.skeleton
-    conv = anchor.identify(sk.names)
-    c = mapping.to_anchor(m, seed)
+    c = mapping.to_anchor(anchor_from or m, seed)
     root = 0
-    lh = anchor.source_joint(sk.names, conv, "left", "hip")
-    rh = anchor.source_joint(sk.names, conv, "right", "hip")
-    theta = normalise.facing_yaw(c.source_positions, lh, rh)
-    Q = normalise.apply_frame(c.source_positions, theta, c.source_positions[:, root])
-    A = normalise.apply_frame(c.positions, theta, c.source_positions[:, root])
-    _, track, start = normalise.normalise(c.source_positions, root, lh, rh)
+    if hips is None:
+        conv = anchor.identify(sk.names)
+        hips = (anchor.source_joint(sk.names, conv, "left", "hip"), anchor.source_joint(sk.names, conv, "right", "hip"))
+    lh, rh = hips
+    world = c.source_positions if anchor_from is None else bvh.fk(m)[0]
+    theta = normalise.facing_yaw(world, lh, rh)
+    Q = normalise.apply_frame(world, theta, world[:, root])
+    A = normalise.apply_frame(c.positions, theta, world[:, root])
+    _, track, start = normalise.normalise(world, root, lh, rh)
     R = m.rotations.copy()
     R[:, 0] = yaw_rotation(-theta) @ R[:, 0]
     R[:, sk.is_end_site] = np.eye(3)
     off = sk.offsets.copy()
     off[0] = 0
-    return TopoClip(path, split, Q.astype(np.float32), A.astype(np.float32), R.astype(np.float32),
+    clip = TopoClip(path, split, Q.astype(np.float32), A.astype(np.float32), R.astype(np.float32),
                     off.astype(np.float32), c.offsets.astype(np.float32), track.astype(np.float32),
-                    start, c.source_positions.astype(np.float32), sk.offsets.copy())
+                    start, world.astype(np.float32), sk.offsets.copy())
+    if anchor_from is not None:
+        clip.source_Q = normalise.apply_frame(c.source_positions, theta, world[:, root]).astype(np.float32)
+    return clip
+
+
+def _hips_of(sk: bvh.Skeleton, base: bvh.Skeleton) -> tuple:
+    """A derived skeleton's hip indices: the base convention's hip joints, by name."""
+    conv = anchor.identify(base.names)
+    return tuple(sk.names.index(base.names[anchor.source_joint(base.names, conv, s, "hip")])
+                 for s in ("left", "right"))
 
 
 def load_dirs(dirs: Sequence[str], root: str = dataset.DATA_ROOT, minutes: Optional[float] = None,
-              progress: bool = True, fps: float = dataset.FPS) -> TopoData:
+              progress: bool = True, fps: float = dataset.FPS, derive: Optional[str] = None,
+              character: Optional[str] = None) -> TopoData:
     """All takes of one skeleton convention under ``dirs``; ``minutes`` caps the
-    training split (takes in file order, the last one cut)."""
+    training split (takes in file order, the last one cut). ``derive`` (a name in
+    upe_train.derive.DERIVED) re-expresses every take on that derived skeleton
+    first (same world positions; the anchor comes from the base take);
+    ``character`` (upe_train.characters.CHARACTERS) transfers every take onto that
+    glTF character (its module's training / test motion)."""
     takes = _takes(dirs, root)
     if not takes:
         raise ValueError(f"no .bvh files under {list(dirs)}")
     msplit = _manifest_splits()
     fsplit = _file_splits([p for p, t in takes if t is None])
     data: Optional[TopoData] = None
+    if character:
+        from . import characters
+
+        char_sk = characters.skeleton(character, root)[0]
     it = takes
     if progress:
         from tqdm import tqdm
@@ -205,15 +249,26 @@ def load_dirs(dirs: Sequence[str], root: str = dataset.DATA_ROOT, minutes: Optio
             m = bvh.load(p, fps=fps)
             split = fsplit[p]
             seed = mapping.seed_of(os.path.basename(p))
-        clip = clip_from_motion(m, seed, p, split)
+        if character:
+            m = characters.transfer(m, char_sk, characters.CHARACTERS[character])
+        if derive:
+            from . import derive as derive_mod
+
+            base, m = derive_mod.derive(m, derive)
+            hips = _hips_of(m.skeleton, base.skeleton)
+            clip = clip_from_motion(m, seed, p, split, anchor_from=base, hips=hips)
+        else:
+            clip = clip_from_motion(m, seed, p, split)
         sk = m.skeleton
         if data is None:
-            conv = anchor.identify(sk.names)
+            if derive:
+                conv, (lh, rh) = derive, hips
+            else:
+                conv = anchor.identify(sk.names)
+                lh, rh = (anchor.source_joint(sk.names, conv, s, "hip") for s in ("left", "right"))
             rest = conventions.rest_positions(sk.parents, sk.offsets)
             data = TopoData(conv, list(sk.names), list(sk.parents), sk.offsets.copy(), clip.anchor_offsets,
-                            0, anchor.source_joint(sk.names, conv, "left", "hip"),
-                            anchor.source_joint(sk.names, conv, "right", "hip"),
-                            float(rest[0, 1] - rest[:, 1].min()))
+                            0, lh, rh, float(rest[0, 1] - rest[:, 1].min()))
         elif sk.names != data.names or list(sk.parents) != data.parents:
             raise ValueError(f"{p}: a different skeleton than {data.clips[0].path} (one convention per module)")
         data.clips.append(clip)
@@ -231,8 +286,9 @@ def load_dirs(dirs: Sequence[str], root: str = dataset.DATA_ROOT, minutes: Optio
             n = min(budget, c.Q.shape[0])
             budget -= n
             if n < c.Q.shape[0]:
-                for k in ("Q", "A", "R", "track", "world"):
-                    setattr(c, k, getattr(c, k)[:n])
+                for k in ("Q", "A", "R", "track", "world", "source_Q"):
+                    if getattr(c, k) is not None:
+                        setattr(c, k, getattr(c, k)[:n])
         data.clips = [c for c in data.clips if c.Q.shape[0] > 0]
     return data
 
@@ -343,6 +399,50 @@ def augment_rotations(R: torch.Tensor, gen: torch.Generator, is_end: torch.Tenso
     return _axis_angle_matrix(v) @ Rm
 
 
+def fk_global(R: torch.Tensor, off: torch.Tensor, parents: Sequence[int]):
+    """fk_torch that also returns the world rotations [B, J, 3, 3]."""
+    G = [R[:, 0]]
+    p = [torch.zeros_like(off[:, 0])]
+    for j in range(1, len(parents)):
+        q = parents[j]
+        p.append(p[q] + (G[q] @ off[:, j, :, None])[..., 0])
+        G.append(G[q] @ R[:, j])
+    return torch.stack(p, 1), torch.stack(G, 1)
+
+
+def augment_pairs(q, a, rr, o, W, hands, gen, parents, is_end, lhip, rhip, r2=None, o2=None):
+    """New (Q', A') training pairs for f and g (the short takes overfit them): rotations
+    mixed / perturbed as for r (augment_rotations), bone lengths varied at half the IK
+    amount (global x[0.925, 1.075], per bone x[0.95, 1.05]), FK, re-faced; the anchor
+    follows exactly: body joints = W Q' (the fixed correspondence), fingers moved
+    rigidly with the source wrist and scaled with the forearm, which is what the
+    procedural hand model does (fingers = wrist + s G_wrist (hand-frame positions)).
+    W [B, 22, Js]: each frame's correspondence (TopoData.anchor_map); ``r2``/``o2``
+    replace the sampled rotations / offsets (tests: identity -> (q, a))."""
+    o2 = augment_bone_lengths(o, gen, amount=0.5) if o2 is None else o2
+    r2 = augment_rotations(rr, gen, is_end, frac=1.0) if r2 is None else r2
+    q2, G2 = fk_global(r2, o2, parents)
+    Ry = _facing(q2, lhip, rhip)
+    q2, G2 = torch.einsum("bij,bnj->bni", Ry, q2), Ry[:, None] @ G2
+    _, G = fk_global(rr, o, parents)
+    parts = [torch.einsum("bik,bkc->bic", W, q2)]
+    for (w, e), first, aw in zip(hands, (22, 37), (20, 21)):
+        s = (q2[:, w] - q2[:, e]).norm(dim=-1) / (q[:, w] - q[:, e]).norm(dim=-1).clamp_min(1e-6)
+        rel = G2[:, w] @ G[:, w].transpose(-1, -2)
+        fing = torch.einsum("bij,bnj->bni", rel, a[:, first:first + 15] - a[:, aw:aw + 1])
+        parts.append(q2[:, w:w + 1] + s[:, None, None] * fing)
+    return q2, torch.cat(parts, 1)
+
+
+def _facing(Q: torch.Tensor, lhip: int, rhip: int) -> torch.Tensor:
+    a = Q[:, lhip] - Q[:, rhip]
+    th = torch.atan2(-a[:, 2], a[:, 0])
+    c, s = torch.cos(-th), torch.sin(-th)
+    Ry = torch.zeros(Q.shape[0], 3, 3)
+    Ry[:, 0, 0], Ry[:, 0, 2], Ry[:, 1, 1], Ry[:, 2, 0], Ry[:, 2, 2] = c, s, 1, -s, c
+    return Ry
+
+
 def refacing(R: torch.Tensor, Q: torch.Tensor, lhip: int, rhip: int):
     """Rotates poses (root rotation R[:, 0] and joints Q) about +Y into the canonical
     facing (normalise.py): hips' axis along +X."""
@@ -378,6 +478,7 @@ class TopoConfig:
     lambda_ik: float = 1.0
     lambda_rot: float = 10.0
     pose_aug: float = 0.5  # fraction of each IK batch with mixed / perturbed rotations (augment_rotations)
+    fg_aug: float = 0.0  # fraction of each f/g batch replaced by augment_pairs (0: the shipped v1 modules)
     lambda_ae: float = 0.5
     ae_every: int = 4  # L_ae (a pass through the 2.8M-parameter core) on every n-th step only
     parts: str = "f,g,ik"  # any of f, g, ik ("f,g" trains f and g with L_to, L_from, L_ae)
@@ -410,6 +511,7 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
     opt = torch.optim.Adam(params, lr=cfg.lr)
     Q, A, R, O = (torch.from_numpy(x) for x in data.arrays("train"))
     is_end = torch.tensor([n.endswith("_end") for n in data.names])
+    amap = data.anchor_map() if cfg.fg_aug > 0 else None
     hist = {"loss": [], "seconds": 0.0}
     t0 = time.time()
     steps, step, sched, bar = cfg.steps, 0, None, None
@@ -431,13 +533,20 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
         idx = torch.randint(0, Q.shape[0], (min(cfg.batch, Q.shape[0]),), generator=gen)
         q, a, rr, o = Q[idx], A[idx], R[idx], O[idx]
         loss = torch.zeros(())
+        qf, af = q, a
+        if amap is not None and ("f" in parts or "g" in parts):
+            k = int(round(cfg.fg_aug * q.shape[0]))
+            (Wt, wi), hands = amap
+            q_aug, a_aug = augment_pairs(q[:k], a[:k], rr[:k], o[:k], Wt[wi[idx[:k]]], hands, gen, data.parents,
+                                         is_end, data.lhip, data.rhip)
+            qf, af = torch.cat([q_aug, q[k:]]), torch.cat([a_aug, a[k:]])
         if "f" in parts:
-            loss = loss + cfg.lambda_anchor * cm2 * ((model.to_anchor(q) - a) ** 2).mean()
+            loss = loss + cfg.lambda_anchor * cm2 * ((model.to_anchor(qf) - af) ** 2).mean()
         if "g" in parts:
-            loss = loss + cfg.lambda_anchor * cm2 * ((model.from_anchor(a) - q) ** 2).mean()
+            loss = loss + cfg.lambda_anchor * cm2 * ((model.from_anchor(af) - qf) ** 2).mean()
         if ("f" in parts or "g" in parts) and step % cfg.ae_every == 0:
-            rec = core(model.to_anchor(q))[0]
-            loss = loss + cfg.lambda_ae * cm2 * ((model.from_anchor(rec) - q) ** 2).mean()
+            rec = core(model.to_anchor(qf))[0]
+            loss = loss + cfg.lambda_ae * cm2 * ((model.from_anchor(rec) - qf) ** 2).mean()
         if "ik" in parts:
             o2 = augment_bone_lengths(o, gen)
             half = o.shape[0] // 2  # half the batch keeps the captured proportions

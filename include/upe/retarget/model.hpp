@@ -260,6 +260,7 @@ class TopologyModel {
     if (!(t.root_height_ > 0.0f))
       return Status::error(ErrorCode::bad_section, "module '%s': topology.root_height_m must be > 0", t.name_.c_str());
     if (f.has_value("topology.convention")) t.convention_ = std::string(f.value("topology.convention"));
+    t.gltf_bind_form_ = f.has_value("gltf.rest") && f.value("gltf.rest") == "bind";
     UPE_TRY(NormalisedMlp::load(f, "f", t.f_, options));
     UPE_TRY(NormalisedMlp::load(f, "g", t.g_, options));
     UPE_TRY(NormalisedMlp::load(f, "ik", t.ik_, options));
@@ -291,6 +292,12 @@ class TopologyModel {
 
   [[nodiscard]] const std::string& name() const { return name_; }
   [[nodiscard]] const std::string& convention() const { return convention_; }
+  // A glTF character module (MODULE_CONTRACT.md 3.1): its SKEL is the skin's
+  // bind pose in identity-rest form, so its rotations are relative to the
+  // bind pose and a glTF node needs q = B_parent^T R' B_j (gltf.bind_rotations).
+  // The runtime does not convert them yet: decode such a character through
+  // MappedTargetContext, or convert the rotations yourself.
+  [[nodiscard]] bool gltf_bind_form() const { return gltf_bind_form_; }
   [[nodiscard]] uint64_t core_id() const { return core_id_; }
   [[nodiscard]] const Skeleton& skeleton() const { return skeleton_; }
   [[nodiscard]] int joint_count() const { return skeleton_.joint_count(); }
@@ -314,6 +321,7 @@ class TopologyModel {
 
  private:
   std::string name_, convention_;
+  bool gltf_bind_form_ = false;
   uint64_t core_id_ = 0;
   Skeleton skeleton_;
   int root_ = 0, left_hip_ = 0, right_hip_ = 0;
