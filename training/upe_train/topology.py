@@ -299,13 +299,7 @@ def load_dirs(dirs: Sequence[str], root: str = dataset.DATA_ROOT, minutes: Optio
 def fk_torch(R: torch.Tensor, off: torch.Tensor, parents: Sequence[int]) -> torch.Tensor:
     """Joint positions [B, J, 3], root at the origin, from local rotations [B, J, 3, 3]
     and offsets [B, J, 3] (contract: G_j = G_p R_j, p_j = p_p + G_p o_j)."""
-    G = [R[:, 0]]
-    p = [torch.zeros_like(off[:, 0])]
-    for j in range(1, len(parents)):
-        q = parents[j]
-        p.append(p[q] + (G[q] @ off[:, j, :, None])[..., 0])
-        G.append(G[q] @ R[:, j])
-    return torch.stack(p, 1)
+    return fk_global(R, off, parents)[0]
 
 
 class TopologyModule(nn.Module):
