@@ -10,6 +10,7 @@
 
 #include "upe/fk.hpp"
 #include "upe/ik/leg_ik.hpp"
+#include "upe/retarget/foot_lock.hpp"
 #include "upe/rotation.hpp"
 
 namespace {
@@ -106,4 +107,28 @@ TEST_CASE("leg IK: out of reach stretches toward the target; a straight leg bend
   // A chain that is not one is refused.
   CHECK_FALSE(upe::leg_chain_valid(leg.s, {leg.chain.knee, leg.chain.hip, leg.chain.ankle, -1}));
   CHECK_FALSE(upe::leg_chain_valid(leg.s, {leg.chain.hip, leg.chain.knee, leg.s.find("other_leg"), -1}));
+}
+
+TEST_CASE("legs_from_map: the mapped hip, knee, ankle and toe of each side, or no chain") {
+  Leg leg(true);  // the thigh twist bone sits between hip and knee: still a chain
+  upe::JointMap m;
+  m.joint[1] = leg.chain.hip;
+  m.joint[4] = leg.chain.knee;
+  m.joint[7] = leg.chain.ankle;
+  m.joint[10] = leg.chain.toe;
+  // Right side mapped out of order (ankle is not below the knee): no chain.
+  m.joint[2] = leg.chain.hip;
+  m.joint[5] = leg.chain.ankle;
+  m.joint[8] = leg.chain.knee;
+  upe::LegChain legs[2];
+  legs[1] = leg.chain;  // stale contents must be cleared
+  upe::legs_from_map(leg.s, m, legs);
+  CHECK(legs[0].hip == leg.chain.hip);
+  CHECK(legs[0].knee == leg.chain.knee);
+  CHECK(legs[0].ankle == leg.chain.ankle);
+  CHECK(legs[0].toe == leg.chain.toe);
+  CHECK(legs[1].hip == -1);
+  m.joint[1] = -1;  // an unmapped hip
+  upe::legs_from_map(leg.s, m, legs);
+  CHECK(legs[0].hip == -1);
 }

@@ -215,11 +215,7 @@ class MappedTargetContext {
     c.targets_.resize(n);
     c.fk_pos_.resize(n);
     c.fk_rot_.resize(n);
-    for (int side = 0; side < 2; ++side) {
-      const LegChain leg{c.map_.joint[1 + side], c.map_.joint[4 + side], c.map_.joint[7 + side],
-                         c.map_.joint[10 + side]};
-      if (leg_chain_valid(c.skel_, leg)) c.legs_[side] = leg;
-    }
+    legs_from_map(c.skel_, c.map_, c.legs_);
     c.prev_rot_.resize(B * n);
     c.prev_root_.resize(B);
     c.frame_.resize(B);

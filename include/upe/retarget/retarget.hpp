@@ -543,10 +543,7 @@ class RetargetContext {
     if (!map_joints_by_name(s, {}, m).is_ok()) return;
     const int anchor[kFeet] = {7, 8, 10, 11};
     for (std::size_t k = 0; k < kFeet; ++k) feet[k] = m.joint[anchor[k]];
-    for (int side = 0; side < 2; ++side) {
-      LegChain c{m.joint[1 + side], m.joint[4 + side], m.joint[7 + side], m.joint[10 + side]};
-      if (leg_chain_valid(s, c)) legs[side] = c;
-    }
+    legs_from_map(s, m, legs);
   }
 
   // Planted feet (bits of apply_foot_locks) onto their pins, after the refiner.
