@@ -32,6 +32,26 @@ def test_load_and_fk_reproduces_normalised_joints(fair):
     assert np.abs(Q[:, 0]).max() < 1e-6 and np.abs(A[:, 0]).max() < 1e-6
 
 
+def test_extra_motion_adds_transferred_training_takes_only(fair):
+    """--extra-motion: m21's *training* takes transferred onto the FAIR skeleton join the
+    training split; the test split stays FAIR's own, and the transferred poses are
+    consistent (FK of their rotations = their normalised joints, no NaN)."""
+    d = topology.load_dirs([FAIR], progress=False, extra_dirs=[M21])
+    own_train = fair.arrays("train")[0].shape[0]
+    m21_train = topology.load_dirs([M21], progress=False).arrays("train")[0].shape[0]
+    assert d.arrays("train")[0].shape[0] == own_train + m21_train
+    assert np.array_equal(d.arrays("test")[0], fair.arrays("test")[0])
+    assert all(c.split == "train" for c in d.clips[len(fair.clips):])
+    Q, A, R, O = (x[own_train:] for x in d.arrays("train"))
+    assert np.isfinite(Q).all() and np.isfinite(A).all()
+    idx = np.linspace(0, len(Q) - 1, 64).astype(int)
+    pos = topology.fk_torch(torch.from_numpy(R[idx]), torch.from_numpy(O[idx]), d.parents)
+    assert float((pos - torch.from_numpy(Q[idx])).abs().max()) < 1e-4
+    # The MotionBuilder skeleton has zero-length bones (nothing to aim): still finite.
+    mb = topology.load_dirs([os.path.join(DATA, "cmu_mocap/mb_friendly_2010")], progress=False, extra_dirs=[M21])
+    assert all(np.isfinite(x).all() for x in mb.arrays("train"))
+
+
 def test_minutes_caps_training_data():
     d = topology.load_dirs([M21], progress=False, minutes=0.5)
     assert d.arrays("train")[0].shape[0] == 900

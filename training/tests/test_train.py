@@ -49,3 +49,22 @@ def test_export_round_trip(tmp_path):
         a, b = m(x)[0], back(x)[0]
     assert torch.equal(a, b)
     assert set(f.norms) >= {"encoder.input_mean", "pose_decoder.output_std", "offset_proj.input_mean"}
+
+
+def test_lambda_dis_trains_the_encoder_on_unseen_shapes():
+    """L_dis encodes poses rebuilt under augmented shapes: continuing a tiny core with it must
+    lower the disentanglement error (evaluate.disentanglement) against continuing without it."""
+    from upe_train import evaluate
+
+    P, O = _poses()
+    base, _ = train.train_core(P, O, train.CoreConfig(steps=300, batch=64, width=128, seed=1, lr=2e-3),
+                               progress=False)
+    errs = {}
+    for lam in (0.0, 1.0):
+        m = models.Core(width=128)
+        m.load_state_dict(base.state_dict())
+        cfg = train.CoreConfig(steps=300, batch=64, width=128, seed=2, lr=1e-3, lambda_dis=lam)
+        m, _ = train.train_core(P, O, cfg, progress=False, model=m)
+        errs[lam] = evaluate.disentanglement(m, P, O, pose_clusters=4, per_cluster=16, shape_clusters=4)[
+            "disentanglement_cm"]
+    assert errs[1.0] < 0.75 * errs[0.0], errs  # measured here: 2.1 vs 4.0 cm

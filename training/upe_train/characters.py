@@ -195,7 +195,9 @@ def transfer(src: bvh.Motion, char: bvh.Skeleton, spec: Character) -> bvh.Motion
         p = char.parents[j]
         if j in drv:
             s, ca, sa = drv[j]
-            A = np.eye(3) if ca < 0 else min_rotation(Pc[ca] - Pc[j], Ps[sa] - Ps[s])
+            dc, ds = (Pc[ca] - Pc[j], Ps[sa] - Ps[s]) if ca >= 0 else (np.zeros(3), np.zeros(3))
+            # A zero-length bone (BVH skeletons have some) has no direction to align: A = I.
+            A = min_rotation(dc, ds) if min(np.linalg.norm(dc), np.linalg.norm(ds)) > 1e-6 else np.eye(3)
             G[:, j] = Gs[:, s] @ A
         elif char.names[j] in spec.follow:
             G[:, j] = G[:, char.names.index(spec.follow[char.names[j]])]

@@ -212,13 +212,16 @@ def _hips_of(sk: bvh.Skeleton, base: bvh.Skeleton) -> tuple:
 
 def load_dirs(dirs: Sequence[str], root: str = dataset.DATA_ROOT, minutes: Optional[float] = None,
               progress: bool = True, fps: float = dataset.FPS, derive: Optional[str] = None,
-              character: Optional[str] = None) -> TopoData:
+              character: Optional[str] = None, extra_dirs: Sequence[str] = ()) -> TopoData:
     """All takes of one skeleton convention under ``dirs``; ``minutes`` caps the
     training split (takes in file order, the last one cut). ``derive`` (a name in
     upe_train.derive.DERIVED) re-expresses every take on that derived skeleton
     first (same world positions; the anchor comes from the base take);
     ``character`` (upe_train.characters.CHARACTERS) transfers every take onto that
-    glTF character (its module's training / test motion)."""
+    glTF character (its module's training / test motion). ``extra_dirs``: the
+    manifest *training* takes of other conventions there, transferred onto this
+    skeleton (characters.transfer) and added to the training split, for
+    conventions with too little motion of their own; their held-out takes never enter."""
     takes = _takes(dirs, root)
     if not takes:
         raise ValueError(f"no .bvh files under {list(dirs)}")
@@ -269,9 +272,21 @@ def load_dirs(dirs: Sequence[str], root: str = dataset.DATA_ROOT, minutes: Optio
             rest = conventions.rest_positions(sk.parents, sk.offsets)
             data = TopoData(conv, list(sk.names), list(sk.parents), sk.offsets.copy(), clip.anchor_offsets,
                             0, lh, rh, float(rest[0, 1] - rest[:, 1].min()))
+            own_skeleton = sk
         elif sk.names != data.names or list(sk.parents) != data.parents:
             raise ValueError(f"{p}: a different skeleton than {data.clips[0].path} (one convention per module)")
         data.clips.append(clip)
+    if extra_dirs:
+        if derive or character:
+            raise ValueError("extra_dirs is for a convention's own skeleton (no derive / character)")
+        from . import characters
+
+        spec = characters.Character(data.convention)
+        for p, t in _takes(extra_dirs, root):
+            if t is None or msplit.get(t.path) != "train":
+                continue
+            m = characters.transfer(dataset.load_take(t, root), own_skeleton, spec)
+            data.clips.append(clip_from_motion(m, mapping.seed_of(t.group + "/" + t.name), p, "train"))
     # The SKEL / anchor_offsets come from the first training take.
     first = next((c for c in data.clips if c.split == "train"), data.clips[0])
     data.anchor_offsets = first.anchor_offsets

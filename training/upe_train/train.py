@@ -4,6 +4,10 @@ joints and coordinates):
   L_rec = |d_p(z, d_o(z_o)) - pose|^2
   L_o   = |d_o(z_o) - offsets|^2
   L_aug = |d_p(z, o') - rebuild(pose, o')|^2, o' = augment_offsets(offsets)
+plus, with lambda_dis > 0, the disentanglement term on poses of *unseen* shapes:
+  L_dis = |d_p(e_z(rebuild(pose, a)), b) - rebuild(pose, b)|^2, a, b = augment_offsets(offsets)
+(L_aug alone only ever encodes the captured subjects' shapes, so the encoder leaks shape
+into z for any other body: the evaluation protocol encodes exactly such poses).
 Seeded and deterministic on CPU (one thread, deterministic algorithms).
 """
 
@@ -27,6 +31,7 @@ class CoreConfig:
     lr: float = 1e-3
     lambda_o: float = 1.0
     lambda_aug: float = 1.0
+    lambda_dis: float = 0.0
     seed: int = 0
     device: str = "cpu"
     width: int = 768
@@ -53,14 +58,20 @@ def seed_everything(seed: int) -> torch.Generator:
     return g
 
 
-def core_losses(model: models.Core, pose, off, gen):
+def core_losses(model: models.Core, pose, off, gen, with_dis: bool = False):
+    """(L_rec, L_o, L_aug, L_dis); L_dis is 0 unless ``with_dis``."""
     rec, off_hat, z, _ = model(pose)
     l_rec = ((rec - pose) ** 2).mean()
     l_o = ((off_hat - off) ** 2).mean()
     o2 = models.augment_offsets(off.cpu(), gen).to(pose.device)
     target = models.rebuild(pose, o2)
     l_aug = ((model.decode(z, o2) - target) ** 2).mean()
-    return l_rec, l_o, l_aug
+    l_dis = torch.zeros((), device=pose.device)
+    if with_dis:
+        oa = models.augment_offsets(off.cpu(), gen).to(pose.device)
+        za, _ = model.encode(models.rebuild(pose, oa))
+        l_dis = ((model.decode(za, o2) - target) ** 2).mean()
+    return l_rec, l_o, l_aug, l_dis
 
 
 def core_stats(poses: np.ndarray, offsets: np.ndarray, gen: torch.Generator):
@@ -113,8 +124,8 @@ def train_core(poses: np.ndarray, offsets: np.ndarray, cfg: CoreConfig, progress
                 gr["lr"] = cfg.lr * (0.05 + 0.95 * 0.5 * (1 + np.cos(np.pi * frac)))
         idx = torch.randint(0, P.shape[0], (min(cfg.batch, P.shape[0]),), generator=gen)
         pose, off = P[idx].to(cfg.device), O[idx].to(cfg.device)
-        l_rec, l_o, l_aug = core_losses(model, pose, off, gen)
-        loss = l_rec + cfg.lambda_o * l_o + cfg.lambda_aug * l_aug
+        l_rec, l_o, l_aug, l_dis = core_losses(model, pose, off, gen, cfg.lambda_dis > 0)
+        loss = l_rec + cfg.lambda_o * l_o + cfg.lambda_aug * l_aug + cfg.lambda_dis * l_dis
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -140,8 +151,7 @@ def train_core(poses: np.ndarray, offsets: np.ndarray, cfg: CoreConfig, progress
 
 @torch.no_grad()
 def eval_core(model: models.Core, poses: np.ndarray, batch: int = 4096, device: str = "cpu") -> dict:
-    """Reconstruction MPJPE (cm) over all 52 joints. Disentanglement (the paper's
-    k-means protocol) is not implemented yet."""
+    """Reconstruction MPJPE (cm) over all 52 joints (disentanglement: evaluate.py)."""
     model.eval()
     errs = []
     for i in range(0, poses.shape[0], batch):
