@@ -97,6 +97,11 @@ for s in $BVH; do
   # shellcheck disable=SC2086
   topology_r3 "$s" --bvh ${DIRS[$s]} $extra
 done
+# daz (57 joints) gets the fewest steps per minute: 4 more minutes at a lower learning rate.
+# shellcheck disable=SC2086
+$T topology --core "$M/core.upew" --bvh ${DIRS[daz]} --init runs/daz_r3.pt --fg-aug 0.5 --lr 1e-4 --train-minutes 4 \
+   --out runs/daz_r3b.pt --json runs/daz_r3b.train.json 2> runs/daz_r3b.log
+$T export --core "$M/core_bf16.upew" --topology runs/daz_r3b.pt --out "$M/daz_bf16.upew" --dtype bf16
 $T export --core "$M/core.upew" --topology runs/m21_r3.pt --out "$M/m21.upew"  # the f32 golden module
 for c in $CHARACTERS; do
   topology_r3 "$c" --character "$c"
@@ -116,10 +121,10 @@ for p in body thumb_index five_fingers; do
      --dtypes bf16 --json "runs/preset_$p.json" 2> "runs/preset_$p.log"
 done
 # shellcheck disable=SC2046
-$T eval --core "$M/core.upew" --topology $(for s in $BVH $CHARACTERS; do echo "runs/${s}_r3.pt"; done) \
+$T eval --core "$M/core.upew" --topology $(for s in $BVH $CHARACTERS; do [ "$s" = daz ] && echo runs/daz_r3b.pt || echo "runs/${s}_r3.pt"; done) \
    --retarget runs/m21_r3.pt $(for s in $DERIVED; do echo "runs/$s.pt"; done) \
-   --retarget runs/daz_r3.pt $(for s in $DERIVED_DAZ; do echo "runs/$s.pt"; done) \
-   --retarget runs/daz_r3.pt runs/daz_split_v2.pt runs/daz_apose_v2.pt --json "$M/eval.json"
+   --retarget runs/daz_r3b.pt $(for s in $DERIVED_DAZ; do echo "runs/$s.pt"; done) \
+   --retarget runs/daz_r3b.pt runs/daz_split_v2.pt runs/daz_apose_v2.pt --json "$M/eval.json"
 # shellcheck disable=SC2086
 $T curve --core "$M/core.upew" --bvh ${DIRS[daz]} --minutes 0.25 0.5 1 2 5 10 --steps "$CURVE_STEPS" \
    --png "$M/ik_minutes_curve.png" --json "$M/ik_minutes_curve.json" 2> runs/curve.log

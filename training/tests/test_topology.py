@@ -40,6 +40,7 @@ def test_extra_motion_adds_transferred_training_takes_only(fair):
     own_train = fair.arrays("train")[0].shape[0]
     m21_train = topology.load_dirs([M21], progress=False).arrays("train")[0].shape[0]
     assert d.arrays("train")[0].shape[0] == own_train + m21_train
+    assert d.extra_frames == m21_train  # train_topology draws half of each batch from the rest
     assert np.array_equal(d.arrays("test")[0], fair.arrays("test")[0])
     assert all(c.split == "train" for c in d.clips[len(fair.clips):])
     Q, A, R, O = (x[own_train:] for x in d.arrays("train"))

@@ -80,6 +80,7 @@ class TopoData:
     rhip: int
     root_height: float
     clips: List[TopoClip] = field(default_factory=list)
+    extra_frames: int = 0  # training frames transferred from other conventions (last in arrays("train"))
 
     @property
     def joints(self) -> int:
@@ -277,8 +278,8 @@ def load_dirs(dirs: Sequence[str], root: str = dataset.DATA_ROOT, minutes: Optio
             raise ValueError(f"{p}: a different skeleton than {data.clips[0].path} (one convention per module)")
         data.clips.append(clip)
     if extra_dirs:
-        if derive or character:
-            raise ValueError("extra_dirs is for a convention's own skeleton (no derive / character)")
+        if derive or character or minutes is not None:
+            raise ValueError("extra_dirs is for a convention's own skeleton (no derive / character / minutes)")
         from . import characters
 
         spec = characters.Character(data.convention)
@@ -287,6 +288,7 @@ def load_dirs(dirs: Sequence[str], root: str = dataset.DATA_ROOT, minutes: Optio
                 continue
             m = characters.transfer(dataset.load_take(t, root), own_skeleton, spec)
             data.clips.append(clip_from_motion(m, mapping.seed_of(t.group + "/" + t.name), p, "train"))
+            data.extra_frames += data.clips[-1].Q.shape[0]
     # The SKEL / anchor_offsets come from the first training take.
     first = next((c for c in data.clips if c.split == "train"), data.clips[0])
     data.anchor_offsets = first.anchor_offsets
@@ -540,6 +542,9 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
             for gr in opt.param_groups:
                 gr["lr"] = cfg.lr * (0.03 + 0.97 * 0.5 * (1 + np.cos(np.pi * frac)))
         idx = torch.randint(0, Q.shape[0], (min(cfg.batch, Q.shape[0]),), generator=gen)
+        if 0 < data.extra_frames < Q.shape[0]:  # half of each batch from the convention's own motion
+            own = Q.shape[0] - data.extra_frames
+            idx[: idx.shape[0] // 2] = torch.randint(0, own, (idx.shape[0] // 2,), generator=gen)
         q, a, rr, o = Q[idx], A[idx], R[idx], O[idx]
         loss = torch.zeros(())
         qf, af = q, a
