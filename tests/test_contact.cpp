@@ -102,25 +102,26 @@ TEST_CASE("contact: a walk onto a much shorter and a much taller skeleton keeps 
     // for the module-less (mapped by name) decode of the same target: height error mean, slide mean.
     double bounds[3][6];
   };
-  // Measured (models/ of 2026-12-12 15:10: cmu_mb is the second-round module, 6 more minutes with f/g pose
-  // augmentation; contacts, refiner and leg IK on, 30 Hz):
-  //   cmu_mb walk_trial_unidentified (117 frames, 9 contacts): x1 1.22 / 3.83, 0.74 / 1.51 (source's own
-  //   slide 2.78), mapped 3.23, 1.18; x0.6 0.73 / 2.30, 0.44 / 0.91, mapped 1.94, 0.71; x1.5 1.84 / 5.75,
-  //   1.10 / 2.27, mapped 4.85, 1.76. With the first-round cmu_mb module (IK off by 4.6 cm) the slide was
-  //   7.31 cm per contact with leg IK and 9.46 without: the pins held, but the leash dragged them after
-  //   predictions more than 0.3 x root height away.
-  //   m21 female-walk (125 frames, 8 contacts): x1 1.77 / 3.82, 1.21 / 1.99 (source 3.08), mapped 0.72,
-  //   1.10; x0.6 1.06 / 2.29, 0.73 / 1.19, mapped 0.43, 0.66; x1.5 2.65 / 5.73, 1.82 / 2.98, mapped 1.08, 1.65.
+  // Measured (models/ of 2026-12-15, round 3: core with L_dis, cmu_mb continued with Daz motion
+  // transferred onto it; contacts, refiner and leg IK on, 30 Hz):
+  //   cmu_mb walk_trial_unidentified (117 frames, 9 contacts): x1 1.30 / 4.23, 0.75 / 1.65 (source's own
+  //   slide 2.78), mapped 1.56, 0.99; x0.6 0.78 / 2.54, 0.45 / 0.99, mapped 0.93, 0.59; x1.5 1.94 / 6.35,
+  //   1.12 / 2.48, mapped 2.34, 1.49. (Round 2: mapped height 3.23 at x1. With the first-round cmu_mb
+  //   module, IK off by 4.6 cm, the slide was 7.31 cm per contact with leg IK and 9.46 without: the pins
+  //   held, but the leash dragged them after predictions more than 0.3 x root height away.)
+  //   m21 female-walk (125 frames, 8 contacts): x1 1.64 / 3.50, 1.16 / 1.79 (source 3.08), mapped 1.20,
+  //   1.21; x0.6 0.98 / 2.10, 0.70 / 1.08, mapped 0.72, 0.73; x1.5 2.46 / 5.26, 1.74 / 2.69, mapped 1.80,
+  //   1.81. (Round 2: mapped height 0.72 at x1.)
   // Bounds: about 1.3x those.
   const Walk walks[] = {
       {"cmu_mocap/mb_friendly_2010/walk_trial_unidentified.bvh",
        "../../examples/data/cmu_mb_walk_02_01.bvh",
        1,
-       {{1.6, 5.0, 1.0, 2.0, 4.2, 1.6}, {1.0, 3.0, 0.6, 1.2, 2.6, 1.0}, {2.4, 7.5, 1.5, 3.0, 6.3, 2.3}}},
+       {{1.7, 5.5, 1.0, 2.2, 2.1, 1.3}, {1.0, 3.3, 0.6, 1.3, 1.2, 0.8}, {2.5, 8.3, 1.5, 3.3, 3.1, 2.0}}},
       {"cmu_mocap/m21_reduced_60fps/female-walk.bvh",
        "m21_walk.bvh",
        0,
-       {{2.3, 4.8, 1.6, 2.9, 0.9, 1.5}, {1.4, 2.9, 1.0, 1.7, 0.55, 0.9}, {3.4, 7.2, 2.4, 4.3, 1.3, 2.2}}},
+       {{2.2, 4.6, 1.5, 2.4, 1.6, 1.6}, {1.3, 2.8, 0.9, 1.4, 0.95, 0.95}, {3.2, 6.9, 2.3, 3.5, 2.4, 2.4}}},
   };
   int tested = 0;
   for (const Walk& w : walks) {

@@ -43,8 +43,8 @@ const Take kTakes[] = {
 };
 
 // Measured per pair (source -> target): bone direction error (deg) and cycle error (cm), models/ of
-// 2026-12-12 15:10 (daz, fair, asf, cmu_mb: the second-round modules with f/g pose augmentation; the others
-// 4-minute modules); the bounds are about 1.3x + 1. The daz module was trained on dance takes and cmu_max on
+// 2026-12-15 (round 3: the core with L_dis, every module continued against it; models/README.md); the
+// bounds are about 1.3x + 1. The daz module was trained on dance takes and cmu_max on
 // 20 s of motion: daz -> cmu_max is the weakest pair.
 struct PairBound {
   const char* from;
@@ -52,13 +52,13 @@ struct PairBound {
   double angle_measured, cycle_measured;
 };
 const PairBound kPairBounds[] = {
-    {"cmu_mb", "cmu_max", 7.7, 4.14}, {"cmu_mb", "daz", 11.0, 6.24},    {"cmu_mb", "m21", 4.3, 2.53},
-    {"cmu_mb", "fair", 13.1, 6.11},   {"cmu_max", "cmu_mb", 5.5, 1.82}, {"cmu_max", "daz", 11.8, 4.98},
-    {"cmu_max", "m21", 6.4, 2.22},    {"cmu_max", "fair", 13.8, 5.33},  {"daz", "cmu_mb", 10.9, 11.37},
-    {"daz", "cmu_max", 25.4, 20.35},  {"daz", "m21", 15.7, 13.00},      {"daz", "fair", 9.6, 7.17},
-    {"m21", "cmu_mb", 3.6, 2.13},     {"m21", "cmu_max", 7.8, 6.69},    {"m21", "daz", 11.0, 7.68},
-    {"m21", "fair", 12.0, 7.10},      {"fair", "cmu_mb", 4.9, 3.12},    {"fair", "cmu_max", 24.0, 12.26},
-    {"fair", "daz", 4.7, 3.98},       {"fair", "m21", 13.0, 5.71}};
+    {"cmu_mb", "cmu_max", 6.2, 2.24}, {"cmu_mb", "daz", 11.0, 5.86},    {"cmu_mb", "m21", 4.4, 3.00},
+    {"cmu_mb", "fair", 9.8, 4.32},    {"cmu_max", "cmu_mb", 4.6, 1.72}, {"cmu_max", "daz", 12.5, 9.34},
+    {"cmu_max", "m21", 5.1, 2.93},    {"cmu_max", "fair", 9.3, 7.71},   {"daz", "cmu_mb", 8.5, 9.01},
+    {"daz", "cmu_max", 25.4, 19.79},  {"daz", "m21", 16.1, 14.08},      {"daz", "fair", 9.9, 7.12},
+    {"m21", "cmu_mb", 3.8, 2.14},     {"m21", "cmu_max", 6.7, 3.18},    {"m21", "daz", 11.5, 7.87},
+    {"m21", "fair", 10.9, 6.42},      {"fair", "cmu_mb", 6.1, 2.69},    {"fair", "cmu_max", 22.5, 7.75},
+    {"fair", "daz", 5.1, 3.95},       {"fair", "m21", 13.0, 5.35}};
 const PairBound* pair_bound(const char* a, const char* b) {
   for (const PairBound& p : kPairBounds)
     if (std::string(p.from) == a && std::string(p.to) == b) return &p;

@@ -3,7 +3,7 @@
 // the f32 files models/core.upew + models/m21.upew) with the weights kept f32,
 // re-encoded at load as f16 / bf16, and run as bf16_dot. Error = world joints
 // (FK of the output rotations + root) against the f32 run, in cm. Bounds:
-// measured with models/ of 2026-12-12 (printed below), asserted at ~2x + 0.05.
+// measured with models/ of 2026-12-15 (printed below), asserted at ~2x + 0.05.
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -58,9 +58,9 @@ TEST_CASE("precision: 16-bit weights and bf16 dot products against f32, end to e
     upe::WeightStorage storage;
     double mean_measured_cm, max_measured_cm;
   };
-  const Case cases[] = {{upe::WeightStorage::f16, 0.0030, 0.013},
-                        {upe::WeightStorage::bf16, 0.028, 0.093},
-                        {upe::WeightStorage::bf16_dot, 0.066, 0.32}};
+  const Case cases[] = {{upe::WeightStorage::f16, 0.0034, 0.011},
+                        {upe::WeightStorage::bf16, 0.036, 0.20},
+                        {upe::WeightStorage::bf16_dot, 0.064, 0.28}};
   for (const Case& c : cases) {
     const Run got = retarget_clip(c.storage, true, s, m);
     REQUIRE(got.world.size() == ref.world.size());
