@@ -90,7 +90,9 @@ topology_r3() {  # name, then the data arguments
 }
 # The conventions with under 40 s of their own motion also train on the Daz training takes
 # transferred onto their skeleton (topology --extra-motion; their test takes stay their own).
-SMALL="cmu_mb cmu_max fair asf"
+# Not asf: its takes are five subjects and the transfer goes onto the first one's proportions,
+# so its IK on the held-out subject got worse with it (2.09 -> 2.62 cm, models/README.md).
+SMALL="cmu_mb cmu_max fair"
 for s in $BVH; do
   extra=""
   [[ " $SMALL " == *" $s "* ]] && extra="--extra-motion ${DIRS[daz]}"
@@ -116,6 +118,9 @@ for s in $DERIVED_V2; do  # 3.5 more minutes for the two daz targets above 1.5 c
   $T topology --core "$M/core.upew" --bvh ${DIRS[daz]} --derive "$s" --init "runs/$s.pt" --train-minutes 3.5 \
      --out "runs/${s}_v2.pt" --json "runs/${s}_v2.train.json" 2> "runs/${s}_v2.log"
 done
+# shellcheck disable=SC2086
+$T topology --core "$M/core.upew" --bvh ${DIRS[daz]} --derive daz_split --init runs/daz_split_v2.pt --lr 3e-4 \
+   --train-minutes 3.5 --out runs/daz_split_v3.pt --json runs/daz_split_v3.train.json 2> runs/daz_split_v3.log
 for p in body thumb_index five_fingers; do
   $T preset --name "$p" --core "$M/core.upew" --train-minutes "$PRESET_MIN" --out "$M/preset_$p.upew" \
      --dtypes bf16 --json "runs/preset_$p.json" 2> "runs/preset_$p.log"
@@ -124,7 +129,7 @@ done
 $T eval --core "$M/core.upew" --topology $(for s in $BVH $CHARACTERS; do [ "$s" = daz ] && echo runs/daz_r3b.pt || echo "runs/${s}_r3.pt"; done) \
    --retarget runs/m21_r3.pt $(for s in $DERIVED; do echo "runs/$s.pt"; done) \
    --retarget runs/daz_r3b.pt $(for s in $DERIVED_DAZ; do echo "runs/$s.pt"; done) \
-   --retarget runs/daz_r3b.pt runs/daz_split_v2.pt runs/daz_apose_v2.pt --json "$M/eval.json"
+   --retarget runs/daz_r3b.pt runs/daz_split_v2.pt runs/daz_apose_v2.pt runs/daz_split_v3.pt --json "$M/eval.json"
 # shellcheck disable=SC2086
 $T curve --core "$M/core.upew" --bvh ${DIRS[daz]} --minutes 0.25 0.5 1 2 5 10 --steps "$CURVE_STEPS" \
    --png "$M/ik_minutes_curve.png" --json "$M/ik_minutes_curve.json" 2> runs/curve.log
