@@ -195,9 +195,11 @@ def transfer(src: bvh.Motion, char: bvh.Skeleton, spec: Character) -> bvh.Motion
         p = char.parents[j]
         if j in drv:
             s, ca, sa = drv[j]
-            dc, ds = (Pc[ca] - Pc[j], Ps[sa] - Ps[s]) if ca >= 0 else (np.zeros(3), np.zeros(3))
-            # A zero-length bone (BVH skeletons have some) has no direction to align: A = I.
-            A = min_rotation(dc, ds) if min(np.linalg.norm(dc), np.linalg.norm(ds)) > 1e-6 else np.eye(3)
+            A = np.eye(3)
+            if ca >= 0:  # a zero-length bone (BVH skeletons have some) has no direction to align
+                dc, ds = Pc[ca] - Pc[j], Ps[sa] - Ps[s]
+                if min(np.linalg.norm(dc), np.linalg.norm(ds)) > 1e-6:
+                    A = min_rotation(dc, ds)
             G[:, j] = Gs[:, s] @ A
         elif char.names[j] in spec.follow:
             G[:, j] = G[:, char.names.index(spec.follow[char.names[j]])]

@@ -5,7 +5,7 @@ joints and coordinates):
   L_o   = |d_o(z_o) - offsets|^2
   L_aug = |d_p(z, o') - rebuild(pose, o')|^2, o' = augment_offsets(offsets)
 plus, with lambda_dis > 0, the disentanglement term on poses of *unseen* shapes:
-  L_dis = |d_p(e_z(rebuild(pose, a)), b) - rebuild(pose, b)|^2, a, b = augment_offsets(offsets)
+  L_dis = |d_p(e_z(rebuild(pose, a)), o') - rebuild(pose, o')|^2, a = augment_offsets(offsets)
 (L_aug alone only ever encodes the captured subjects' shapes, so the encoder leaks shape
 into z for any other body: the evaluation protocol encodes exactly such poses).
 Seeded and deterministic on CPU (one thread, deterministic algorithms).
