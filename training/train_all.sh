@@ -2,14 +2,16 @@
 # Regenerates everything in models/ from ../shared/data on one CPU thread (issue 3).
 # Budgets (minutes of wall-clock training) can be overridden:
 #   CORE_MIN=25 TOPO_MIN=4 PRESET_MIN=1.5 CURVE_STEPS=2500 DERIVED_MIN=4 CHAR_MIN=4 V2_MIN=6 \
-#   DIS_STEPS="3e-4:8 2e-4:12 1e-4:8 1e-4:5" R3_MIN=5 training/train_all.sh
+#   DIS_STEPS="3e-4:8 2e-4:12 1e-4:8 1e-4:5" R3_MIN=5 R4_STEPS=10000 training/train_all.sh
 # SKIP_CORE=1 reuses runs/core.pt; UPE_MODELS=DIR writes the models there instead of models/;
-# FROM_ROUND=3 starts at round 3 from the round-2 models already in DIR.
+# FROM_ROUND=3 starts at round 3 from the round-2 models already in DIR; FROM_ROUND=4 runs round 4
+# from round 3's checkpoints in runs/.
 # Round 1: core; the six BVH modules; the glTF character modules (mocap transferred onto each
 # character). Round 2: the _v2 retrains of the weak modules (f/g pose augmentation).
 # Round 3: the core continues with the disentanglement term L_dis, every shipped module continues
 # against it (from its exported round-2 file); the derived-skeleton modules of the retarget
-# metric (runs/ only, not shipped); presets; eval (AE, IK, retarget); the IK-vs-minutes curve.
+# metric (runs/ only, not shipped); presets. Round 4: r alone of the modules whose IK missed the target.
+# Then eval (AE, IK, retarget) and the IK-vs-minutes curve.
 # Timings: models/README.md.
 set -euo pipefail
 cd "$(dirname "$0")"
@@ -19,9 +21,10 @@ M="${UPE_MODELS:-../models}"
 CORE_MIN="${CORE_MIN:-25}"; TOPO_MIN="${TOPO_MIN:-4}"; PRESET_MIN="${PRESET_MIN:-1.5}"; CURVE_STEPS="${CURVE_STEPS:-2500}"
 DERIVED_MIN="${DERIVED_MIN:-4}"; CHAR_MIN="${CHAR_MIN:-4}"; V2_MIN="${V2_MIN:-6}"
 DIS_STEPS="${DIS_STEPS:-3e-4:8 2e-4:12 1e-4:8 1e-4:5}"; R3_MIN="${R3_MIN:-5}"; FROM_ROUND="${FROM_ROUND:-1}"
+R4_STEPS="${R4_STEPS:-10000}"
 CHARACTERS="CesiumMan Quaternius_Robot Quaternius_Wizard Stamenov_girl RiggedFigure"
 DERIVED="m21_split m21_apose m21_remove"; DERIVED_DAZ="daz_split daz_apose daz_remove"
-V2="cmu_mb asf fair daz"; CHAR_V2="Quaternius_Robot Quaternius_Wizard"; DERIVED_V2="daz_split daz_apose"
+SMALL="cmu_mb cmu_max fair"; V2="cmu_mb asf fair daz"; CHAR_V2="Quaternius_Robot Quaternius_Wizard"; DERIVED_V2="daz_split daz_apose"
 F32_MODULES="${F32_MODULES:-}"   # f32 copies of these modules too (size budget: models/README.md)
 mkdir -p runs "$M"
 declare -A DIRS=(
@@ -69,6 +72,7 @@ for s in $V2; do
 done
 fi  # rounds 1 and 2
 
+if [ "$FROM_ROUND" -le 3 ]; then
 # Round 3: L_dis (train.py) in four continuations of the round-2 core (from its export), then every shipped module
 # continues for R3_MIN against the new core (f, g and the AE loop re-fit to it; r trains on).
 prev="$M/core.upew" k=0
@@ -88,11 +92,10 @@ topology_r3() {  # name, then the data arguments
      --out "runs/${s}_r3.pt" --json "runs/${s}_r3.train.json" 2> "runs/${s}_r3.log"
   $T export --core "$M/core_bf16.upew" --topology "runs/${s}_r3.pt" --out "$M/${s}_bf16.upew" --dtype bf16
 }
-# The conventions with under 40 s of their own motion also train on the Daz training takes
+# The conventions with under 40 s of their own motion ($SMALL) also train on the Daz training takes
 # transferred onto their skeleton (topology --extra-motion; their test takes stay their own).
 # Not asf: its takes are five subjects and the transfer goes onto the first one's proportions,
 # so its IK on the held-out subject got worse with it (2.09 -> 2.62 cm, models/README.md).
-SMALL="cmu_mb cmu_max fair"
 for s in $BVH; do
   extra=""
   [[ " $SMALL " == *" $s "* ]] && extra="--extra-motion ${DIRS[daz]}"
@@ -125,11 +128,36 @@ for p in body thumb_index five_fingers; do
   $T preset --name "$p" --core "$M/core.upew" --train-minutes "$PRESET_MIN" --out "$M/preset_$p.upew" \
      --dtypes bf16 --json "runs/preset_$p.json" 2> "runs/preset_$p.log"
 done
+fi  # round 3
+
+# Round 4: r alone (--parts ik: f and g, hence the anchor side and the retarget metric, stay as they are)
+# continues from round 3 for a fixed R4_STEPS (about 16-22 steps/s here: 8-10 min each) with the
+# worst-joint term (--lambda-worst 0.1: Acc@5 counts a frame by its worst joint, and round 3's misses were
+# end effectors: feet, eyes, thumbs). Same data arguments as round 3.
+R4="daz cmu_max fair asf cmu_mb Quaternius_Wizard Quaternius_Robot"
+for s in $R4; do
+  init="runs/${s}_r3.pt"
+  [ "$s" = daz ] && init=runs/daz_r3b.pt
+  if [[ " $BVH " == *" $s "* ]]; then
+    data="--bvh ${DIRS[$s]}"
+    [[ " $SMALL " == *" $s "* ]] && data="$data --extra-motion ${DIRS[daz]}"
+  else
+    data="--character $s"
+  fi
+  # shellcheck disable=SC2086
+  $T topology --core "$M/core.upew" $data --init "$init" --parts ik --lambda-worst 0.1 --lr 3e-4 --steps "$R4_STEPS" \
+     --out "runs/${s}_r4.pt" --json "runs/${s}_r4.train.json" 2> "runs/${s}_r4.log"
+  $T export --core "$M/core_bf16.upew" --topology "runs/${s}_r4.pt" --out "$M/${s}_bf16.upew" --dtype bf16
+done
+shipped() {  # the checkpoint each shipped module was exported from
+  if [[ " $R4 " == *" $1 "* ]]; then echo "runs/$1_r4.pt"; elif [ "$1" = daz ]; then echo runs/daz_r3b.pt; else
+    echo "runs/$1_r3.pt"; fi
+}
 # shellcheck disable=SC2046
-$T eval --core "$M/core.upew" --topology $(for s in $BVH $CHARACTERS; do [ "$s" = daz ] && echo runs/daz_r3b.pt || echo "runs/${s}_r3.pt"; done) \
+$T eval --core "$M/core.upew" --topology $(for s in $BVH $CHARACTERS; do shipped "$s"; done) \
    --retarget runs/m21_r3.pt $(for s in $DERIVED; do echo "runs/$s.pt"; done) \
-   --retarget runs/daz_r3b.pt $(for s in $DERIVED_DAZ; do echo "runs/$s.pt"; done) \
-   --retarget runs/daz_r3b.pt runs/daz_split_v2.pt runs/daz_apose_v2.pt runs/daz_split_v3.pt --json "$M/eval.json"
+   --retarget runs/daz_r4.pt $(for s in $DERIVED_DAZ; do echo "runs/$s.pt"; done) \
+   --retarget runs/daz_r4.pt runs/daz_split_v2.pt runs/daz_apose_v2.pt runs/daz_split_v3.pt --json "$M/eval.json"
 # shellcheck disable=SC2086
 $T curve --core "$M/core.upew" --bvh ${DIRS[daz]} --minutes 0.25 0.5 1 2 5 10 --steps "$CURVE_STEPS" \
    --png "$M/ik_minutes_curve.png" --json "$M/ik_minutes_curve.json" 2> runs/curve.log

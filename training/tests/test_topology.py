@@ -148,3 +148,46 @@ def test_contract_reference_reproduces_golden(fair, tmp_path):
     export.export_topology(m, fair, mp, cid, dtype="bf16")
     export.write_golden(cp, mp, fair.clips[-1].world[:4].astype(np.float64), gp)
     assert contract_ref.check(cp, mp, gp) < 1e-4
+
+
+def test_worst_joint_term_lowers_the_worst_joint_error(fair):
+    """lambda_worst adds each frame's worst joint to L_ik (Acc@X counts a frame by its worst
+    joint): a tiny r continued with it ends with a lower mean worst-joint error than the
+    same r continued without it (round 4 of train_all.sh uses it that way)."""
+    import copy
+
+    core = models.Core(width=16)
+    Q, _, _, O = (torch.from_numpy(x) for x in fair.arrays("train"))
+
+    def cfg(lam):
+        return topology.TopoConfig(steps=600, width=16, ik_width=64, batch=128, seed=2, parts="ik", pose_aug=0.0,
+                                   lambda_worst=lam)
+
+    base, _ = topology.train_topology(fair, core, cfg(0.0), progress=False)
+
+    def worst_cm(lam):
+        m, _ = topology.train_topology(fair, core, cfg(lam), model=copy.deepcopy(base), progress=False)
+        with torch.no_grad():
+            _, _, pos = m.solve(Q, O)
+        return float((pos - Q).norm(dim=-1).max(-1).values.mean() * 100)
+
+    plain, worst = worst_cm(0.0), worst_cm(1.0)
+    print(f"mean worst-joint error: {plain:.2f} cm continued without the term, {worst:.2f} cm with it")
+    assert worst < 0.95 * plain  # measured 7.57 vs 8.24 cm
+
+
+def test_offset_direction_augmentation_turns_bones_and_keeps_their_lengths(fair):
+    """augment_bone_lengths(direction_deg=D): the same lengths as without it (same draws), each
+    bone turned by about D degrees; zero offsets (the root) stay zero."""
+    O = torch.from_numpy(fair.arrays("train")[3][:256])
+    plain = topology.augment_bone_lengths(O, torch.Generator().manual_seed(3))
+    turned = topology.augment_bone_lengths(O, torch.Generator().manual_seed(3), direction_deg=8.0)
+    assert torch.allclose(plain.norm(dim=-1), turned.norm(dim=-1), atol=1e-6)
+    n = plain.norm(dim=-1)
+    ok = n > 1e-3
+    cos = (plain * turned).sum(-1)[ok] / (n[ok] ** 2)
+    ang = torch.rad2deg(torch.acos(cos.clamp(-1, 1)))
+    # A bone turns by the part of the rotation vector across it: 2D N(0, 8 deg), Rayleigh, mean
+    # 8 sqrt(pi / 2) = 10.0 deg (rotations about the bone itself leave it in place).
+    assert 9.0 < float(ang.mean()) < 11.0
+    assert float(turned[:, 0].abs().max()) == 0.0

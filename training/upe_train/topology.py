@@ -17,7 +17,7 @@ Loss (positions in centimetres, mean squared over joints and coordinates):
   L = lambda_anchor (L_to + L_from) + lambda_ik L_ik + lambda_ae L_ae
   L_to   = |f(Q) - A|^2                 A: anchor pose of the frame
   L_from = |g(A) - Q|^2
-  L_ik   = |FK(r(Q', o'), o') - Q'|^2 + lambda_rot |r6 - r6_gt|^2
+  L_ik   = |FK(r(Q', o'), o') - Q'|^2 + lambda_rot |r6 - r6_gt|^2 + lambda_worst max_j |FK_j - Q'_j|^2
            (o' = offsets with bone-length variation: global x[0.85, 1.15] and
             per-bone x[0.9, 1.1]; Q' = FK(R', o'), R' = the captured rotations, for
             half the batch mixed across frames per joint and perturbed by ~12 deg
@@ -376,11 +376,20 @@ class TopologyModule(nn.Module):
                 "ik.input_mean": im, "ik.input_std": is_}
 
 
-def augment_bone_lengths(off: torch.Tensor, gen: torch.Generator, amount: float = 1.0) -> torch.Tensor:
+def augment_bone_lengths(off: torch.Tensor, gen: torch.Generator, amount: float = 1.0,
+                         direction_deg: float = 0.0) -> torch.Tensor:
+    """Offsets scaled globally x[1 -/+ 0.15 amount] and per bone x[1 -/+ 0.1 amount]; with
+    ``direction_deg`` each offset is also turned by a random rotation (N(0, direction_deg) per
+    axis): other subjects of one skeleton convention differ in bone directions too (the ASF
+    subjects by up to 12 degrees), not only in lengths."""
     B, J, _ = off.shape
     g = torch.empty(B, 1, 1).uniform_(1 - 0.15 * amount, 1 + 0.15 * amount, generator=gen)
     pb = torch.empty(B, J, 1).uniform_(1 - 0.1 * amount, 1 + 0.1 * amount, generator=gen)
-    return off * g * pb
+    out = off * g * pb
+    if direction_deg > 0:
+        v = torch.randn(B, J, 3, generator=gen) * (direction_deg * np.pi / 180)
+        out = (_axis_angle_matrix(v) @ out[..., None])[..., 0]
+    return out
 
 
 def _axis_angle_matrix(v: torch.Tensor) -> torch.Tensor:
@@ -488,6 +497,8 @@ class TopoConfig:
     lambda_anchor: float = 1.0
     lambda_ik: float = 1.0
     lambda_rot: float = 10.0
+    lambda_worst: float = 0.0  # weight of each frame's worst joint (Acc@X counts a frame by its worst joint)
+    offset_aug_deg: float = 0.0  # IK: bone directions varied too (augment_bone_lengths), for unseen subjects
     pose_aug: float = 0.5  # fraction of each IK batch with mixed / perturbed rotations (augment_rotations)
     fg_aug: float = 0.0  # fraction of each f/g batch replaced by augment_pairs (0: the shipped v1 modules)
     lambda_ae: float = 0.5
@@ -562,7 +573,7 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
             rec = core(model.to_anchor(qf))[0]
             loss = loss + cfg.lambda_ae * cm2 * ((model.from_anchor(rec) - qf) ** 2).mean()
         if "ik" in parts:
-            o2 = augment_bone_lengths(o, gen)
+            o2 = augment_bone_lengths(o, gen, direction_deg=cfg.offset_aug_deg)
             half = o.shape[0] // 2  # half the batch keeps the captured proportions
             o2[:half] = o[:half]
             if cfg.pose_aug > 0:
@@ -572,7 +583,10 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
                 rr, q2 = refacing(rr, q2, data.lhip, data.rhip)
             r6 = rr[..., :, :2].transpose(-1, -2).reshape(rr.shape[0], rr.shape[1], 6)
             p6, _, pos = model.solve(q2, o2)
-            loss = loss + cfg.lambda_ik * (cm2 * ((pos - q2) ** 2).mean() + cfg.lambda_rot * ((p6 - r6) ** 2).mean())
+            se = ((pos - q2) ** 2).sum(-1)  # [B, J] squared joint errors
+            loss = loss + cfg.lambda_ik * (cm2 * se.mean() / 3 + cfg.lambda_rot * ((p6 - r6) ** 2).mean())
+            if cfg.lambda_worst > 0:
+                loss = loss + cfg.lambda_worst * cm2 * se.max(-1).values.mean()
         opt.zero_grad()
         loss.backward()
         opt.step()
