@@ -43,7 +43,8 @@ const Take kTakes[] = {
 };
 
 // Measured per pair (source -> target): bone direction error (deg) and cycle error (cm), models/ of
-// 2026-12-15 (round 3: the core with L_dis, every module continued against it; models/README.md); the
+// 2026-12-15 (round 4: the core with L_dis, every module continued against it, r of the weak modules
+// continued with the worst-joint term; models/README.md); the
 // bounds are about 1.3x + 1. The daz module was trained on dance takes and cmu_max on
 // 20 s of motion: daz -> cmu_max is the weakest pair.
 struct PairBound {
@@ -52,13 +53,13 @@ struct PairBound {
   double angle_measured, cycle_measured;
 };
 const PairBound kPairBounds[] = {
-    {"cmu_mb", "cmu_max", 6.2, 2.24}, {"cmu_mb", "daz", 11.0, 5.86},    {"cmu_mb", "m21", 4.4, 3.00},
-    {"cmu_mb", "fair", 9.8, 4.32},    {"cmu_max", "cmu_mb", 4.6, 1.72}, {"cmu_max", "daz", 12.5, 9.34},
-    {"cmu_max", "m21", 5.1, 2.93},    {"cmu_max", "fair", 9.3, 7.71},   {"daz", "cmu_mb", 8.5, 9.01},
-    {"daz", "cmu_max", 25.4, 19.79},  {"daz", "m21", 16.1, 14.08},      {"daz", "fair", 9.9, 7.12},
-    {"m21", "cmu_mb", 3.8, 2.14},     {"m21", "cmu_max", 6.7, 3.18},    {"m21", "daz", 11.5, 7.87},
-    {"m21", "fair", 10.9, 6.42},      {"fair", "cmu_mb", 6.1, 2.69},    {"fair", "cmu_max", 22.5, 7.75},
-    {"fair", "daz", 5.1, 3.95},       {"fair", "m21", 13.0, 5.35}};
+    {"cmu_mb", "cmu_max", 6.2, 2.24}, {"cmu_mb", "daz", 11.1, 5.84},    {"cmu_mb", "m21", 4.4, 3.01},
+    {"cmu_mb", "fair", 11.1, 4.30},   {"cmu_max", "cmu_mb", 4.4, 1.72}, {"cmu_max", "daz", 12.4, 9.37},
+    {"cmu_max", "m21", 5.1, 2.93},    {"cmu_max", "fair", 9.3, 7.70},   {"daz", "cmu_mb", 8.4, 9.02},
+    {"daz", "cmu_max", 24.9, 20.21},  {"daz", "m21", 16.1, 14.14},      {"daz", "fair", 10.0, 7.23},
+    {"m21", "cmu_mb", 3.5, 2.13},     {"m21", "cmu_max", 6.7, 3.17},    {"m21", "daz", 11.6, 7.78},
+    {"m21", "fair", 10.7, 6.61},      {"fair", "cmu_mb", 6.1, 2.71},    {"fair", "cmu_max", 21.6, 7.74},
+    {"fair", "daz", 4.5, 3.80},       {"fair", "m21", 13.0, 5.38}};
 const PairBound* pair_bound(const char* a, const char* b) {
   for (const PairBound& p : kPairBounds)
     if (std::string(p.from) == a && std::string(p.to) == b) return &p;

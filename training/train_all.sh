@@ -131,10 +131,14 @@ done
 fi  # round 3
 
 # Round 4: r alone (--parts ik: f and g, hence the anchor side and the retarget metric, stay as they are)
-# continues from round 3 for a fixed R4_STEPS (about 16-22 steps/s here: 8-10 min each) with the
-# worst-joint term (--lambda-worst 0.1: Acc@5 counts a frame by its worst joint, and round 3's misses were
-# end effectors: feet, eyes, thumbs). Same data arguments as round 3.
-R4="daz cmu_max fair asf cmu_mb Quaternius_Wizard Quaternius_Robot"
+# continues from round 3 for a fixed R4_STEPS (16-28 steps/s here: 6-10 min each) with the worst-joint
+# term (--lambda-worst 0.1: Acc@5 counts a frame by its worst joint, and round 3's misses were end
+# effectors: feet, eyes, thumbs). asf and cmu_mb are tested on a subject they never train on, whose bones
+# point up to 11-12 degrees away from the training subjects': their bone offsets are also turned
+# (--offset-aug-deg 8). R4_MORE modules get more passes of R4_STEPS at lr 1e-4 (runs/<s>_r4b.pt, _r4c.pt).
+# Same data arguments as round 3.
+R4="daz cmu_max fair asf cmu_mb Quaternius_Wizard Quaternius_Robot"; UNSEEN="asf cmu_mb"
+declare -A R4_MORE=([asf]="b c" [fair]="b c" [Quaternius_Wizard]="b c d")
 for s in $R4; do
   init="runs/${s}_r3.pt"
   [ "$s" = daz ] && init=runs/daz_r3b.pt
@@ -144,14 +148,21 @@ for s in $R4; do
   else
     data="--character $s"
   fi
-  # shellcheck disable=SC2086
-  $T topology --core "$M/core.upew" $data --init "$init" --parts ik --lambda-worst 0.1 --lr 3e-4 --steps "$R4_STEPS" \
-     --out "runs/${s}_r4.pt" --json "runs/${s}_r4.train.json" 2> "runs/${s}_r4.log"
-  $T export --core "$M/core_bf16.upew" --topology "runs/${s}_r4.pt" --out "$M/${s}_bf16.upew" --dtype bf16
+  [[ " $UNSEEN " == *" $s "* ]] && data="$data --offset-aug-deg 8"
+  lr=3e-4 out="runs/${s}_r4"
+  for pass in "" ${R4_MORE[$s]:-}; do
+    [ -n "$pass" ] && init="$out.pt" lr=1e-4 out="runs/${s}_r4$pass"
+    # shellcheck disable=SC2086
+    $T topology --core "$M/core.upew" $data --init "$init" --parts ik --lambda-worst 0.1 --lr "$lr" --steps "$R4_STEPS" \
+       --out "$out.pt" --json "$out.train.json" 2> "$out.log"
+  done
+  $T export --core "$M/core_bf16.upew" --topology "$out.pt" --out "$M/${s}_bf16.upew" --dtype bf16
 done
 shipped() {  # the checkpoint each shipped module was exported from
-  if [[ " $R4 " == *" $1 "* ]]; then echo "runs/$1_r4.pt"; elif [ "$1" = daz ]; then echo runs/daz_r3b.pt; else
-    echo "runs/$1_r3.pt"; fi
+  if [[ " $R4 " == *" $1 "* ]]; then
+    local more="${R4_MORE[$1]:-}"
+    echo "runs/$1_r4${more##* }.pt"  # the last pass
+  elif [ "$1" = daz ]; then echo runs/daz_r3b.pt; else echo "runs/$1_r3.pt"; fi
 }
 # shellcheck disable=SC2046
 $T eval --core "$M/core.upew" --topology $(for s in $BVH $CHARACTERS; do shipped "$s"; done) \

@@ -19,7 +19,8 @@ Loss (positions in centimetres, mean squared over joints and coordinates):
   L_from = |g(A) - Q|^2
   L_ik   = |FK(r(Q', o'), o') - Q'|^2 + lambda_rot |r6 - r6_gt|^2 + lambda_worst max_j |FK_j - Q'_j|^2
            (o' = offsets with bone-length variation: global x[0.85, 1.15] and
-            per-bone x[0.9, 1.1]; Q' = FK(R', o'), R' = the captured rotations, for
+            per-bone x[0.9, 1.1], with ``offset_aug_deg`` each also turned by a random
+            rotation; Q' = FK(R', o'), R' = the captured rotations, for
             half the batch mixed across frames per joint and perturbed by ~12 deg
             (augment_rotations), re-faced to the canonical facing: the takes of most
             conventions are under a minute, far too few poses for r alone)
