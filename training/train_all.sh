@@ -138,7 +138,7 @@ fi  # round 3
 # (--offset-aug-deg 8). R4_MORE modules get more passes of R4_STEPS at lr 1e-4 (runs/<s>_r4b.pt, _r4c.pt).
 # Same data arguments as round 3.
 R4="daz cmu_max fair asf cmu_mb Quaternius_Wizard Quaternius_Robot"; UNSEEN="asf cmu_mb"
-declare -A R4_MORE=([asf]="b c" [fair]="b c" [Quaternius_Wizard]="b c d")
+declare -A R4_MORE=([asf]="b c d e f" [fair]="b c" [Quaternius_Wizard]="b c d")
 for s in $R4; do
   init="runs/${s}_r3.pt"
   [ "$s" = daz ] && init=runs/daz_r3b.pt
