@@ -585,9 +585,10 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
             r6 = rr[..., :, :2].transpose(-1, -2).reshape(rr.shape[0], rr.shape[1], 6)
             p6, _, pos = model.solve(q2, o2)
             se = ((pos - q2) ** 2).sum(-1)  # [B, J] squared joint errors
-            loss = loss + cfg.lambda_ik * (cm2 * se.mean() / 3 + cfg.lambda_rot * ((p6 - r6) ** 2).mean())
+            l_ik = cm2 * se.mean() / 3 + cfg.lambda_rot * ((p6 - r6) ** 2).mean()
             if cfg.lambda_worst > 0:
-                loss = loss + cfg.lambda_worst * cm2 * se.max(-1).values.mean()
+                l_ik = l_ik + cfg.lambda_worst * cm2 * se.max(-1).values.mean()
+            loss = loss + cfg.lambda_ik * l_ik
         opt.zero_grad()
         loss.backward()
         opt.step()
