@@ -134,7 +134,7 @@ fi  # round 3
 # continues from round 3 for a fixed R4_STEPS (16-28 steps/s here: 6-10 min each) with the worst-joint
 # term (--lambda-worst 0.1: Acc@5 counts a frame by its worst joint, and round 3's misses were end
 # effectors: feet, eyes, thumbs). asf and cmu_mb are tested on a subject they never train on, whose bones
-# point up to 11-12 degrees away from the training subjects': their bone offsets are also turned
+# point up to 11-13 degrees away from the training subjects': their bone offsets are also turned
 # (--offset-aug-deg 8). R4_MORE modules get more passes of R4_STEPS at lr 1e-4 (runs/<s>_r4b.pt, _r4c.pt).
 # Same data arguments as round 3.
 R4="daz cmu_max fair asf cmu_mb Quaternius_Wizard Quaternius_Robot"; UNSEEN="asf cmu_mb"
@@ -158,11 +158,9 @@ for s in $R4; do
   done
   $T export --core "$M/core_bf16.upew" --topology "$out.pt" --out "$M/${s}_bf16.upew" --dtype bf16
 done
-shipped() {  # the checkpoint each shipped module was exported from
-  if [[ " $R4 " == *" $1 "* ]]; then
-    local more="${R4_MORE[$1]:-}"
-    echo "runs/$1_r4${more##* }.pt"  # the last pass
-  elif [ "$1" = daz ]; then echo runs/daz_r3b.pt; else echo "runs/$1_r3.pt"; fi
+shipped() {  # the checkpoint each shipped module was exported from: round 4's last pass, else round 3's
+  local more="${R4_MORE[$1]:-}"
+  if [[ " $R4 " == *" $1 "* ]]; then echo "runs/$1_r4${more##* }.pt"; else echo "runs/$1_r3.pt"; fi
 }
 # shellcheck disable=SC2046
 $T eval --core "$M/core.upew" --topology $(for s in $BVH $CHARACTERS; do shipped "$s"; done) \
