@@ -4,13 +4,14 @@
 #   CORE_MIN=25 TOPO_MIN=4 PRESET_MIN=1.5 CURVE_STEPS=2500 DERIVED_MIN=4 CHAR_MIN=4 V2_MIN=6 \
 #   DIS_STEPS="3e-4:8 2e-4:12 1e-4:8 1e-4:5" R3_MIN=5 R4_STEPS=10000 training/train_all.sh
 # SKIP_CORE=1 reuses runs/core.pt; UPE_MODELS=DIR writes the models there instead of models/;
-# FROM_ROUND=3 starts at round 3 from the round-2 models already in DIR; FROM_ROUND=4 runs round 4
-# from round 3's checkpoints in runs/.
+# FROM_ROUND=3 starts at round 3 from the round-2 models already in DIR; FROM_ROUND=4 starts at round 4
+# from round 3's checkpoints in runs/; FROM_ROUND=5 runs round 5 alone from the round-4 models in DIR.
 # Round 1: core; the six BVH modules; the glTF character modules (mocap transferred onto each
 # character). Round 2: the _v2 retrains of the weak modules (f/g pose augmentation).
 # Round 3: the core continues with the disentanglement term L_dis, every shipped module continues
 # against it (from its exported round-2 file); the derived-skeleton modules of the retarget
 # metric (runs/ only, not shipped); presets. Round 4: r alone of the modules whose IK missed the target.
+# Round 5: r of the two still short, with bone-vector inputs.
 # Then eval (AE, IK, retarget) and the IK-vs-minutes curve.
 # Timings: models/README.md.
 set -euo pipefail
@@ -139,9 +140,8 @@ fi  # round 3
 # Same data arguments as round 3.
 R4="daz cmu_max fair asf cmu_mb Quaternius_Wizard Quaternius_Robot"; UNSEEN="asf cmu_mb"
 declare -A R4_MORE=([asf]="b c d e f" [fair]="b c" [Quaternius_Wizard]="b c d")
-for s in $R4; do
-  init="runs/${s}_r3.pt"
-  [ "$s" = daz ] && init=runs/daz_r3b.pt
+data_args() {  # a module's training data, as in round 3 (+ bone-direction turns for the unseen subjects)
+  local s=$1 data
   if [[ " $BVH " == *" $s "* ]]; then
     data="--bvh ${DIRS[$s]}"
     [[ " $SMALL " == *" $s "* ]] && data="$data --extra-motion ${DIRS[daz]}"
@@ -149,19 +149,58 @@ for s in $R4; do
     data="--character $s"
   fi
   [[ " $UNSEEN " == *" $s "* ]] && data="$data --offset-aug-deg 8"
+  echo "$data"
+}
+if [ "$FROM_ROUND" -le 4 ]; then
+for s in $R4; do
+  init="runs/${s}_r3.pt"
+  [ "$s" = daz ] && init=runs/daz_r3b.pt
   lr=3e-4 out="runs/${s}_r4"
   for pass in "" ${R4_MORE[$s]:-}; do
     [ -n "$pass" ] && init="$out.pt" lr=1e-4 out="runs/${s}_r4$pass"
-    # shellcheck disable=SC2086
-    $T topology --core "$M/core.upew" $data --init "$init" --parts ik --lambda-worst 0.1 --lr "$lr" --steps "$R4_STEPS" \
-       --out "$out.pt" --json "$out.train.json" 2> "$out.log"
+    # shellcheck disable=SC2046
+    $T topology --core "$M/core.upew" $(data_args "$s") --init "$init" --parts ik --lambda-worst 0.1 --lr "$lr" \
+       --steps "$R4_STEPS" --out "$out.pt" --json "$out.train.json" 2> "$out.log"
   done
   $T export --core "$M/core_bf16.upew" --topology "$out.pt" --out "$M/${s}_bf16.upew" --dtype bf16
 done
-shipped() {  # the checkpoint each shipped module was exported from: round 4's last pass, else round 3's
-  local more="${R4_MORE[$1]:-}"
-  if [[ " $R4 " == *" $1 "* ]]; then echo "runs/$1_r4${more##* }.pt"; else echo "runs/$1_r3.pt"; fi
+fi  # round 4
+
+# Round 5: the two modules still short of the IK target after round 4 (fair, the Robot) continue r from
+# their round-4 files with its first layer trained on bone vectors (--ik-input bones, folded into the
+# file's joint input at export: the format and the runtime are unchanged). The Robot, a glTF character
+# with one fixed skeleton, drops the bone-length augmentation (--offset-aug 0) and perturbs a fifth of
+# each batch's poses instead of half: its r was underfit on its own training frames. Passes are lr:steps,
+# each from the previous (runs/<s>_r5_<k>.pt).
+R5="fair Quaternius_Robot"
+declare -A R5_PASSES=([fair]="1e-4:8000 1e-4:8000 1e-4:8000" [Quaternius_Robot]="3e-4:5000 3e-4:16000 2e-4:8000 2e-4:16000 1e-4:16000")
+declare -A R5_FLAGS=([fair]="" [Quaternius_Robot]="--offset-aug 0 --pose-aug 0.2")
+if [ "$FROM_ROUND" -le 5 ]; then
+for s in $R5; do
+  init="$M/${s}_bf16.upew" k=0
+  for pass in ${R5_PASSES[$s]}; do
+    k=$((k + 1))
+    out="runs/${s}_r5_$k"
+    # shellcheck disable=SC2046,SC2086
+    $T topology --core "$M/core.upew" $(data_args "$s") ${R5_FLAGS[$s]} --init "$init" --parts ik --ik-input bones \
+       --lambda-worst 0.1 --lr "${pass%%:*}" --steps "${pass##*:}" --out "$out.pt" --json "$out.train.json" 2> "$out.log"
+    init="$out.pt"
+  done
+  $T export --core "$M/core_bf16.upew" --topology "$init" --out "$M/${s}_bf16.upew" --dtype bf16
+done
+fi  # round 5
+shipped() {  # the checkpoint each shipped module was exported from: round 5's or 4's last pass, else round 3's
+  local more="${R4_MORE[$1]:-}" passes
+  if [[ " $R5 " == *" $1 "* ]]; then
+    read -ra passes <<< "${R5_PASSES[$1]}"
+    echo "runs/$1_r5_${#passes[@]}.pt"
+  elif [[ " $R4 " == *" $1 "* ]]; then echo "runs/$1_r4${more##* }.pt"; else echo "runs/$1_r3.pt"; fi
 }
+if [ "$FROM_ROUND" -ge 5 ]; then  # round 5 alone: re-measure its modules into the existing eval.json
+  # shellcheck disable=SC2046
+  $T eval --core "$M/core.upew" --skip-ae --topology $(for s in $R5; do shipped "$s"; done) --json "$M/eval.json" --update
+  exit 0
+fi
 # shellcheck disable=SC2046
 $T eval --core "$M/core.upew" --topology $(for s in $BVH $CHARACTERS; do shipped "$s"; done) \
    --retarget runs/m21_r3.pt $(for s in $DERIVED; do echo "runs/$s.pt"; done) \

@@ -191,3 +191,34 @@ def test_offset_direction_augmentation_turns_bones_and_keeps_their_lengths(fair)
     # 8 sqrt(pi / 2) = 10.0 deg (rotations about the bone itself leave it in place).
     assert 9.0 < float(ang.mean()) < 11.0
     assert float(turned[:, 0].abs().max()) == 0.0
+
+
+def test_bone_vector_inputs_keep_the_function_and_fold_into_the_exported_file(fair, tmp_path):
+    """TopoConfig.ik_bones: switching a trained r to bone-vector inputs leaves its output as it was,
+    a few steps train it in that form, and the exported file (the contract's joint input) computes
+    what the checkpoint computes; the checkpoint round trip keeps the map."""
+    core = models.Core(width=16)
+    Q, _, _, O = (torch.from_numpy(x) for x in fair.arrays("test"))
+    cfg = topology.TopoConfig(steps=20, width=16, ik_width=32, batch=64, seed=4, parts="ik")
+    m, _ = topology.train_topology(fair, core, cfg, progress=False)
+    with torch.no_grad():
+        before = m.ik6(Q, O)
+        m.enable_bone_inputs(fair.arrays("train")[0])
+        assert m.bone_inputs
+        assert float((m.ik6(Q, O) - before).abs().max()) < 1e-4 * float(before.abs().max())
+    w0 = m.ik.layers[0].weight.clone()
+    topology.train_topology(fair, core, topology.TopoConfig(steps=5, parts="ik", batch=16, ik_bones=True), model=m,
+                            progress=False)
+    assert not torch.equal(w0, m.ik.layers[0].weight)
+    cid = export.export_core(core, str(tmp_path / "core.upew"))
+    export.export_topology(m, fair, str(tmp_path / "fair.upew"), cid)
+    back, _, _ = export.load_topology_file(str(tmp_path / "fair.upew"))
+    assert not back.bone_inputs
+    with torch.no_grad():
+        ref = m.ik6(Q, O)
+        assert float((back.ik6(Q, O) - ref).abs().max()) < 1e-4 * float(ref.abs().max())
+    topology.save(m, fair, str(tmp_path / "fair.pt"), cid)
+    again, _, _ = topology.load(str(tmp_path / "fair.pt"))
+    with torch.no_grad():
+        assert again.bone_inputs and torch.equal(again.ik6(Q, O), ref)
+

@@ -68,3 +68,15 @@ def test_lambda_dis_trains_the_encoder_on_unseen_shapes():
         errs[lam] = evaluate.disentanglement(m, P, O, pose_clusters=4, per_cluster=16, shape_clusters=4)[
             "disentanglement_cm"]
     assert errs[1.0] < 0.75 * errs[0.0], errs  # measured here: 2.1 vs 4.0 cm
+
+
+def test_eval_update_replaces_only_what_was_measured():
+    from upe_train import evaluate
+
+    old = {"ae": {"reconstruction_cm": 0.7}, "topology": {"fair": {"ik": 1}, "daz": {"ik": 2}},
+           "retarget": {"a->b": 1.2}}
+    new = {"topology": {"fair": {"ik": 0.8}, "Robot": {"ik": 1.9}}}
+    got = evaluate.update_results(old, new)
+    assert got == {"ae": {"reconstruction_cm": 0.7}, "topology": {"fair": {"ik": 0.8}, "daz": {"ik": 2}, "Robot": {"ik": 1.9}},
+                   "retarget": {"a->b": 1.2}}
+    assert old["topology"]["fair"] == {"ik": 1}  # the input is not modified

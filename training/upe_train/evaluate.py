@@ -78,3 +78,12 @@ def disentanglement(core: models.Core, poses: np.ndarray, offsets: np.ndarray, s
         "pose_clusters": k, "poses": int(len(sel)), "shape_clusters": int(shapes.shape[0]),
         "subjects": int(subj.shape[0]), "pairs_per_pose": 2,
         "note": "scaled down to the test split (see upe_train/evaluate.py)"}}
+
+
+def update_results(old: dict, new: dict) -> dict:
+    """``upe-train eval --update``: ``old`` eval JSON with what ``new`` measured replaced (per module
+    under "topology", per pair under "retarget", the whole "ae" block); the rest is kept."""
+    out = dict(old)
+    for k, v in new.items():
+        out[k] = {**old.get(k, {}), **v} if k in ("topology", "retarget") else v
+    return out

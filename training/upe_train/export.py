@@ -65,7 +65,7 @@ def export_topology(model, data, path: str, core_id: int, dtype: str = "f32", tr
     """Writes a topology module (MODULE_CONTRACT.md section 3). ``model`` a
     topology.TopologyModule, ``data`` its topology.TopoData (clips not needed);
     ``extra_values``: more KVAL entries (glTF characters: section 3.1)."""
-    tensors, values = models.export_tensors({"f": model.f, "g": model.g, "ik": model.ik})
+    tensors, values = models.export_tensors({"f": model.f, "g": model.g, "ik": model.ik_for_export()})
     values.update({
         "topology.joints": str(model.joints), "topology.root": str(data.root),
         "topology.left_hip": str(data.lhip), "topology.right_hip": str(data.rhip),

@@ -358,8 +358,55 @@ class TopologyModule(nn.Module):
         return (y * self.j_std + self.j_mean).view(-1, self.joints, 3)
 
     def ik6(self, Q, off):
-        x = torch.cat([(Q.flatten(1) - self.j_mean) / self.j_std, (off.flatten(1) - self.o_mean) / self.o_std], 1)
+        q = (Q.flatten(1) - self.j_mean) / self.j_std
+        if self.bone_inputs:
+            q = q @ self.ik_bone_A.T + self.ik_bone_c
+        x = torch.cat([q, (off.flatten(1) - self.o_mean) / self.o_std], 1)
         return self.ik(x).view(-1, self.joints, 6)
+
+    # r's first layer can be trained on normalised *bone vectors* (child joint minus parent joint) instead of
+    # normalised joint positions: both are linear in the joints, so the file keeps the contract's input and the
+    # map is folded into the first layer at export (``ik_for_export``). Why: a rotation is set by the bone's
+    # direction, a small difference of two joint positions that each swing over the whole reach; normalised
+    # by the position spread that difference reaches the network tiny, and Adam's per-weight steps do not see
+    # through a reparametrisation.
+    @property
+    def bone_inputs(self) -> bool:
+        return hasattr(self, "ik_bone_A")
+
+    def enable_bone_inputs(self, Q_train: np.ndarray, keep_function: bool = True) -> None:
+        """Switches r to bone-vector inputs whose normalisation comes from ``Q_train`` [N, Js, 3];
+        with ``keep_function`` the first layer is re-expressed so r computes exactly what it did."""
+        A, c = bone_input_map(self.parents, Q_train, self.j_mean.double().numpy(), self.j_std.double().numpy())
+        self._set_bone_map(torch.from_numpy(A).float(), torch.from_numpy(c).float())
+        lin, J3 = self.ik.layers[0], self.joints * 3
+        with torch.no_grad():
+            if not keep_function:
+                lin.reset_parameters()
+                return
+            W, b = lin.weight.double(), lin.bias.double()
+            Wq = torch.linalg.solve(torch.from_numpy(A).T, W[:, :J3].T).T  # W_q A^-1
+            lin.weight[:, :J3] = Wq.float()
+            lin.bias.copy_((b - Wq @ torch.from_numpy(c)).float())
+
+    def _set_bone_map(self, A: torch.Tensor, c: torch.Tensor) -> None:
+        self.register_buffer("ik_bone_A", A)
+        self.register_buffer("ik_bone_c", c)
+
+    def ik_for_export(self) -> models.MLP:
+        """r on the contract's input: the bone map folded into a copy of the first layer."""
+        if not self.bone_inputs:
+            return self.ik
+        import copy
+
+        net, J3 = copy.deepcopy(self.ik), self.joints * 3
+        lin = net.layers[0]
+        with torch.no_grad():
+            A, c = self.ik_bone_A.double(), self.ik_bone_c.double()
+            W = lin.weight.double()
+            lin.bias.copy_((lin.bias.double() + W[:, :J3] @ c).float())
+            lin.weight[:, :J3] = (W[:, :J3] @ A).float()
+        return net
 
     def solve(self, Q, off):
         """(6D [B, J, 6], rotations [B, J, 3, 3], FK positions [B, J, 3])."""
@@ -375,6 +422,21 @@ class TopologyModule(nn.Module):
         return {"f.input_mean": jm, "f.input_std": js, "f.output_mean": am, "f.output_std": as_,
                 "g.input_mean": am, "g.input_std": as_, "g.output_mean": jm, "g.output_std": js,
                 "ik.input_mean": im, "ik.input_std": is_}
+
+
+def bone_input_map(parents: Sequence[int], Q_train: np.ndarray, j_mean: np.ndarray, j_std: np.ndarray):
+    """(A, c) with B_n = A Q_n + c: normalised joints Q_n (flattened, ``j_mean``/``j_std``) to bone
+    vectors (joint minus parent; the root's own position) normalised by their spread in ``Q_train``.
+    A is invertible: parents precede children, so the joint-to-bone map is unit lower-triangular."""
+    J = len(parents)
+    T = np.eye(J)
+    for j, p in enumerate(parents):
+        if p >= 0:
+            T[j, p] -= 1.0
+    T3 = np.kron(T, np.eye(3))  # flattened order joint*3 + axis
+    B = np.asarray(Q_train, np.float64).reshape(len(Q_train), -1) @ T3.T
+    b_mean, b_std = B.mean(0), models.floor_std(B.std(0))
+    return T3 * j_std[None, :] / b_std[:, None], (T3 @ j_mean - b_mean) / b_std
 
 
 def augment_bone_lengths(off: torch.Tensor, gen: torch.Generator, amount: float = 1.0,
@@ -499,6 +561,7 @@ class TopoConfig:
     lambda_ik: float = 1.0
     lambda_rot: float = 10.0
     lambda_worst: float = 0.0  # weight of each frame's worst joint (Acc@X counts a frame by its worst joint)
+    offset_aug: float = 1.0  # IK: bone-length augmentation amount (0: a glTF character's one fixed skeleton)
     offset_aug_deg: float = 0.0  # IK: bone directions varied too (augment_bone_lengths), for unseen subjects
     pose_aug: float = 0.5  # fraction of each IK batch with mixed / perturbed rotations (augment_rotations)
     fg_aug: float = 0.0  # fraction of each f/g batch replaced by augment_pairs (0: the shipped v1 modules)
@@ -508,6 +571,7 @@ class TopoConfig:
     seed: int = 0
     width: int = 512
     ik_width: int = 512
+    ik_bones: bool = False  # r's first layer trained on bone vectors (TopologyModule.enable_bone_inputs)
     log_every: int = 50
 
 
@@ -523,6 +587,10 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
     if model is None:
         model = TopologyModule(data.joints, data.parents, cfg.width, cfg.ik_width)
         model.set_stats(*topology_stats(data, gen), core.pose_mean.numpy(), core.pose_std.numpy())
+        if cfg.ik_bones:
+            model.enable_bone_inputs(data.arrays("train")[0], keep_function=False)
+    elif cfg.ik_bones and not model.bone_inputs:
+        model.enable_bone_inputs(data.arrays("train")[0])
     parts = set(cfg.parts.split(","))
     params = []
     for n in ("f", "g", "ik"):
@@ -574,7 +642,10 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
             rec = core(model.to_anchor(qf))[0]
             loss = loss + cfg.lambda_ae * cm2 * ((model.from_anchor(rec) - qf) ** 2).mean()
         if "ik" in parts:
-            o2 = augment_bone_lengths(o, gen, direction_deg=cfg.offset_aug_deg)
+            if cfg.offset_aug > 0 or cfg.offset_aug_deg > 0:
+                o2 = augment_bone_lengths(o, gen, amount=cfg.offset_aug, direction_deg=cfg.offset_aug_deg)
+            else:
+                o2 = o.clone()
             half = o.shape[0] // 2  # half the batch keeps the captured proportions
             o2[:half] = o[:half]
             if cfg.pose_aug > 0:
@@ -655,6 +726,7 @@ def save(model: TopologyModule, data: TopoData, path: str, core_id: int, extra: 
             "lhip": data.lhip, "rhip": data.rhip, "root_height": data.root_height}
     torch.save({"state": model.state_dict(), "meta": meta, "core_id": core_id,
                 "width": model.f.layers[0].out_features, "ik_width": model.ik.layers[0].out_features,
+                "bone_inputs": model.bone_inputs,
                 **(extra or {})}, path + ".tmp")
     os.replace(path + ".tmp", path)
 
@@ -666,5 +738,8 @@ def load(path: str):
     data = TopoData(m["convention"], m["names"], m["parents"], m["skel_offsets"], m["anchor_offsets"], m["root"],
                     m["lhip"], m["rhip"], m["root_height"])
     model = TopologyModule(len(m["names"]), m["parents"], ck["width"], ck["ik_width"])
+    if ck.get("bone_inputs"):
+        J3 = 3 * len(m["names"])
+        model._set_bone_map(torch.zeros(J3, J3), torch.zeros(J3))
     model.load_state_dict(ck["state"])
     return model, data, ck
