@@ -221,4 +221,3 @@ def test_bone_vector_inputs_keep_the_function_and_fold_into_the_exported_file(fa
     again, _, _ = topology.load(str(tmp_path / "fair.pt"))
     with torch.no_grad():
         assert again.bone_inputs and torch.equal(again.ik6(Q, O), ref)
-
