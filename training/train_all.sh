@@ -5,7 +5,8 @@
 #   DIS_STEPS="3e-4:8 2e-4:12 1e-4:8 1e-4:5" R3_MIN=5 R4_STEPS=10000 training/train_all.sh
 # SKIP_CORE=1 reuses runs/core.pt; UPE_MODELS=DIR writes the models there instead of models/;
 # FROM_ROUND=3 starts at round 3 from the round-2 models already in DIR; FROM_ROUND=4 starts at round 4
-# from round 3's checkpoints in runs/; FROM_ROUND=5 runs round 5 alone from the round-4 models in DIR.
+# from round 3's checkpoints in runs/; FROM_ROUND=5 runs round 5 alone from the round-4 models in DIR (fair's and
+# the Robot's round-4 files are in git: 56c591b:models/).
 # Round 1: core; the six BVH modules; the glTF character modules (mocap transferred onto each
 # character). Round 2: the _v2 retrains of the weak modules (f/g pose augmentation).
 # Round 3: the core continues with the disentanglement term L_dis, every shipped module continues
@@ -173,7 +174,8 @@ fi  # round 4
 # each batch's poses instead of half: its r was underfit on its own training frames. Passes are lr:steps,
 # each from the previous (runs/<s>_r5_<k>.pt).
 R5="fair Quaternius_Robot"
-declare -A R5_PASSES=([fair]="1e-4:8000 1e-4:8000 1e-4:8000" [Quaternius_Robot]="3e-4:5000 3e-4:16000 2e-4:8000 2e-4:16000 1e-4:16000")
+declare -A R5_PASSES=([fair]="1e-4:8000 1e-4:8000 1e-4:8000"
+  [Quaternius_Robot]="3e-4:5000 3e-4:16000 2e-4:8000 2e-4:16000 1e-4:16000 1e-4:16000 1e-4:16000 1e-4:16000 1e-4:16000 1e-4:16000")
 declare -A R5_FLAGS=([fair]="" [Quaternius_Robot]="--offset-aug 0 --pose-aug 0.2")
 if [ "$FROM_ROUND" -le 5 ]; then
 for s in $R5; do
