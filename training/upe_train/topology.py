@@ -380,10 +380,10 @@ class TopologyModule(nn.Module):
         A, c = bone_input_map(self.parents, Q_train, self.j_mean.double().numpy(), self.j_std.double().numpy())
         self._set_bone_map(torch.from_numpy(A).float(), torch.from_numpy(c).float())
         lin, J3 = self.ik.layers[0], self.joints * 3
+        if not keep_function:
+            lin.reset_parameters()
+            return
         with torch.no_grad():
-            if not keep_function:
-                lin.reset_parameters()
-                return
             W, b = lin.weight.double(), lin.bias.double()
             Wq = torch.linalg.solve(torch.from_numpy(A).T, W[:, :J3].T).T  # W_q A^-1
             lin.weight[:, :J3] = Wq.float()
