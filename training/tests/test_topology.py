@@ -221,3 +221,46 @@ def test_bone_vector_inputs_keep_the_function_and_fold_into_the_exported_file(fa
     again, _, _ = topology.load(str(tmp_path / "fair.pt"))
     with torch.no_grad():
         assert again.bone_inputs and torch.equal(again.ik6(Q, O), ref)
+
+
+def test_rotation_error_is_the_angle_between_rotations():
+    """eval's rot_err_deg: the angle of Ra^T Rb, against rotations of known angle about random
+    axes composed onto random rotations (0 and 180 degrees included)."""
+    from upe_train.rotations import quat_to_matrix
+
+    rng = np.random.default_rng(5)
+    q = rng.normal(size=(64, 4))
+    Ra = quat_to_matrix(q / np.linalg.norm(q, axis=1, keepdims=True))
+    axis = rng.normal(size=(64, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    ang = np.linspace(0.0, 180.0, 64)
+    h = np.deg2rad(ang) / 2
+    turn = quat_to_matrix(np.concatenate([np.cos(h)[:, None], np.sin(h)[:, None] * axis], 1))
+    got = topology.rotation_error_deg(torch.from_numpy(Ra), torch.from_numpy(Ra @ turn))
+    assert np.allclose(got.numpy(), ang, atol=1e-4)
+
+
+def test_rotation_first_training_gets_the_rotations_the_joints_leave_free(fair):
+    """Joint positions leave a bone's twist free; r trained on them with the raw-6D term at the
+    default weight gets positions and not rotations. The rotation term on the matrices, weighted
+    up (round 6 of train_all.sh starts r that way, --reset-ik), gets the captured rotations; and
+    --reset-ik starts r afresh while f and g stay."""
+    import copy
+
+    core = models.Core(width=16)
+
+    def cfg(steps=400, **kw):
+        return topology.TopoConfig(steps=steps, width=16, ik_width=64, batch=128, seed=2, parts="ik", pose_aug=0.0,
+                                   **kw)
+
+    plain, _ = topology.train_topology(fair, core, cfg(), progress=False)
+    fresh, _ = topology.train_topology(fair, core, cfg(steps=0, reset_ik=True), model=copy.deepcopy(plain),
+                                       progress=False)
+    assert not any(torch.equal(a, b) for a, b in zip(plain.ik.parameters(), fresh.ik.parameters()))
+    first, _ = topology.train_topology(fair, core, cfg(rot_loss="matrix", lambda_rot=1000.0, reset_ik=True),
+                                       model=copy.deepcopy(plain), progress=False)
+    for n in ("f", "g"):
+        assert all(torch.equal(a, b) for a, b in zip(getattr(plain, n).parameters(), getattr(first, n).parameters()))
+    a, b = (topology.eval_topology(m, fair, split="train")["ik"] for m in (plain, first))
+    print(f"rotation error: {a['rot_err_deg']:.1f} deg (6D term), {b['rot_err_deg']:.1f} deg (rotation first)")
+    assert b["rot_err_deg"] < 0.5 * a["rot_err_deg"]

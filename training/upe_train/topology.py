@@ -17,7 +17,14 @@ Loss (positions in centimetres, mean squared over joints and coordinates):
   L = lambda_anchor (L_to + L_from) + lambda_ik L_ik + lambda_ae L_ae
   L_to   = |f(Q) - A|^2                 A: anchor pose of the frame
   L_from = |g(A) - Q|^2
-  L_ik   = |FK(r(Q', o'), o') - Q'|^2 + lambda_rot |r6 - r6_gt|^2 + lambda_worst max_j |FK_j - Q'_j|^2
+  L_ik   = |FK(r(Q', o'), o') - Q'|^2 + lambda_rot L_rot + lambda_worst max_j |FK_j - Q'_j|^2
+           L_rot = |r6 - r6_gt|^2 (``rot_loss`` "6d", rounds 1-5) or |R(r6) - R_gt|^2 ("matrix",
+           on the orthonormalised rotations). Why "matrix": joint positions leave a bone's twist
+           free (a parent turned 180 deg about its one child bone, the child turned back, gives the
+           same joints), and the raw-6D term cannot pull a flipped joint back: its gradient
+           shrinks the 6D vector through zero, where the rotation is undefined and the position
+           term pushes back (measured: 15% of daz's test joint rotations more than 90 deg off);
+           on the matrices the way back is a continuous turn.
            (o' = offsets with bone-length variation: global x[0.85, 1.15] and
             per-bone x[0.9, 1.1], with ``offset_aug_deg`` each also turned by a random
             rotation; Q' = FK(R', o'), R' = the captured rotations, for
@@ -572,6 +579,8 @@ class TopoConfig:
     width: int = 512
     ik_width: int = 512
     ik_bones: bool = False  # r's first layer trained on bone vectors (TopologyModule.enable_bone_inputs)
+    rot_loss: str = "6d"  # IK rotation term on the raw 6D output ("6d") or on the rotation matrices ("matrix")
+    reset_ik: bool = False  # r starts afresh (f, g and the normalisation of a given model kept)
     log_every: int = 50
 
 
@@ -590,7 +599,11 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
         if cfg.ik_bones:
             model.enable_bone_inputs(data.arrays("train")[0], keep_function=False)
     elif cfg.ik_bones and not model.bone_inputs:
-        model.enable_bone_inputs(data.arrays("train")[0])
+        model.enable_bone_inputs(data.arrays("train")[0], keep_function=not cfg.reset_ik)
+    if model is not None and cfg.reset_ik:
+        for lin in model.ik.modules():
+            if isinstance(lin, nn.Linear):
+                lin.reset_parameters()
     parts = set(cfg.parts.split(","))
     params = []
     for n in ("f", "g", "ik"):
@@ -654,9 +667,10 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
             if cfg.pose_aug > 0:
                 rr, q2 = refacing(rr, q2, data.lhip, data.rhip)
             r6 = rr[..., :, :2].transpose(-1, -2).reshape(rr.shape[0], rr.shape[1], 6)
-            p6, _, pos = model.solve(q2, o2)
+            p6, Rp, pos = model.solve(q2, o2)
             se = ((pos - q2) ** 2).sum(-1)  # [B, J] squared joint errors
-            l_ik = cm2 * se.mean() / 3 + cfg.lambda_rot * ((p6 - r6) ** 2).mean()
+            l_rot = ((Rp - rr) ** 2).mean() if cfg.rot_loss == "matrix" else ((p6 - r6) ** 2).mean()
+            l_ik = cm2 * se.mean() / 3 + cfg.lambda_rot * l_rot
             if cfg.lambda_worst > 0:
                 l_ik = l_ik + cfg.lambda_worst * cm2 * se.max(-1).values.mean()
             loss = loss + cfg.lambda_ik * l_ik
@@ -681,12 +695,20 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
 # --------------------------------------------------------------------------- evaluation
 
 
+def rotation_error_deg(Ra: torch.Tensor, Rb: torch.Tensor) -> torch.Tensor:
+    """Angle of Ra^T Rb in degrees, [...] from rotation matrices [..., 3, 3]."""
+    c = (torch.einsum("...ik,...ik->...", Ra, Rb) - 1) / 2  # trace(Ra^T Rb) = sum of elementwise products
+    return torch.rad2deg(torch.acos(c.clamp(-1.0, 1.0)))
+
+
 @torch.no_grad()
 def eval_topology(model: TopologyModule, data: TopoData, core: Optional[models.Core] = None,
                   split: str = "test") -> dict:
     """IK: r on the held-out normalised joints with the take's own offsets, FK, error
     per joint (all Js joints incl. End Sites; the root is 0 by construction);
-    accuracy at X cm = fraction of frames whose worst joint is within X cm.
+    accuracy at X cm = fraction of frames whose worst joint is within X cm; the
+    rotations against the captured ones (``rot_err_deg``: mean angle over joints and
+    frames, End Sites left out; ``rot_over90``: the fraction more than 90 deg off).
     Also f (anchor MPJPE, 52 joints), g (skeleton MPJPE) and, with a core,
     g(core(f(Q))) (the full autoencoding loop)."""
     model.eval()
@@ -694,11 +716,13 @@ def eval_topology(model: TopologyModule, data: TopoData, core: Optional[models.C
     out = {"split": split, "frames": int(Q.shape[0])}
     if Q.shape[0] == 0:
         return out
-    e, ef, eg, eae = [], [], [], []
+    e, ef, eg, eae, rot = [], [], [], [], []
+    is_end = torch.tensor([n.endswith("_end") for n in data.names])  # End Sites: no rotation of their own
     for i in range(0, Q.shape[0], 2048):
         q, a, o = Q[i:i + 2048], A[i:i + 2048], O[i:i + 2048]
-        _, _, pos = model.solve(q, o)
+        _, Rp, pos = model.solve(q, o)
         e.append((pos - q).norm(dim=-1))
+        rot.append(rotation_error_deg(Rp, R[i:i + 2048])[:, ~is_end])
         ef.append((model.to_anchor(q) - a).norm(dim=-1).mean(-1))
         eg.append((model.from_anchor(a) - q).norm(dim=-1).mean(-1))
         if core is not None:
@@ -708,6 +732,9 @@ def eval_topology(model: TopologyModule, data: TopoData, core: Optional[models.C
     out["ik"] = {"mpjpe_cm": float(err.mean()), "acc10": float((worst <= 10).float().mean()),
                  "acc5": float((worst <= 5).float().mean()), "acc1": float((worst <= 1).float().mean()),
                  "frames": int(err.shape[0])}
+    ang = torch.cat(rot)  # the joints leave twists free: the rotations are measured apart
+    out["ik"]["rot_err_deg"] = float(ang.mean())
+    out["ik"]["rot_over90"] = float((ang > 90).float().mean())
     out["f_anchor_mpjpe_cm"] = float(torch.cat(ef).mean() * 100)
     out["g_mpjpe_cm"] = float(torch.cat(eg).mean() * 100)
     if eae:
