@@ -5,14 +5,15 @@
 #   DIS_STEPS="3e-4:8 2e-4:12 1e-4:8 1e-4:5" R3_MIN=5 R4_STEPS=10000 training/train_all.sh
 # SKIP_CORE=1 reuses runs/core.pt; UPE_MODELS=DIR writes the models there instead of models/;
 # FROM_ROUND=3 starts at round 3 from the round-2 models already in DIR; FROM_ROUND=4 starts at round 4
-# from round 3's checkpoints in runs/; FROM_ROUND=5 runs round 5 alone from the round-4 models in DIR (fair's and
-# the Robot's round-4 files are in git: 56c591b:models/).
+# from round 3's checkpoints in runs/; FROM_ROUND=5 runs rounds 5 and 6 from the round-4 models in DIR (fair's and
+# the Robot's round-4 files are in git: 56c591b:models/); FROM_ROUND=6 runs round 6 alone from the round-5 files
+# (in git at the commit before round 6), R6="..." a subset of its modules.
 # Round 1: core; the six BVH modules; the glTF character modules (mocap transferred onto each
 # character). Round 2: the _v2 retrains of the weak modules (f/g pose augmentation).
 # Round 3: the core continues with the disentanglement term L_dis, every shipped module continues
 # against it (from its exported round-2 file); the derived-skeleton modules of the retarget
 # metric (runs/ only, not shipped); presets. Round 4: r alone of the modules whose IK missed the target.
-# Round 5: r of the two still short, with bone-vector inputs.
+# Round 5: r of the two still short, with bone-vector inputs. Round 6: r's rotations (flipped twists).
 # Then eval (AE, IK, retarget) and the IK-vs-minutes curve.
 # Timings: models/README.md.
 set -euo pipefail
@@ -175,7 +176,7 @@ fi  # round 4
 # each from the previous (runs/<s>_r5_<k>.pt).
 R5="fair Quaternius_Robot"
 declare -A R5_PASSES=([fair]="1e-4:8000 1e-4:8000 1e-4:8000"
-  [Quaternius_Robot]="3e-4:5000 3e-4:16000 2e-4:8000 2e-4:16000 1e-4:16000 1e-4:16000 1e-4:16000 1e-4:16000 1e-4:16000 1e-4:16000")
+  [Quaternius_Robot]="3e-4:5000 3e-4:16000 2e-4:8000 2e-4:16000 1e-4:16000 1e-4:16000 1e-4:16000 1e-4:16000 1e-4:16000 1e-4:16000 1e-4:16000 1e-4:16000")
 declare -A R5_FLAGS=([fair]="" [Quaternius_Robot]="--offset-aug 0 --pose-aug 0.2")
 if [ "$FROM_ROUND" -le 5 ]; then
 for s in $R5; do
@@ -191,16 +192,48 @@ for s in $R5; do
   $T export --core "$M/core_bf16.upew" --topology "$init" --out "$M/${s}_bf16.upew" --dtype bf16
 done
 fi  # round 5
-shipped() {  # the checkpoint each shipped module was exported from: round 5's or 4's last pass, else round 3's
+
+# Round 6: the rotations. Joint positions leave a bone's twist free, and rounds 1-5 (the raw-6D rotation
+# term, weight 10) let r settle on flipped twists that the joints cannot tell apart: up to 31% of the test
+# joint rotations more than 90 degrees from the captured ones (eval's rot_over90; a skinned mesh shows
+# them as limbs wrung round). r of every module with flips continues from its shipped file with the
+# rotation term on the matrices (--rot-loss matrix): one pass where it dominates (weight 3000, which
+# turns every flipped joint back), then passes at the usual weight that bring the positions back.
+# Passes are lr:steps:weight, each from the previous (runs/<s>_r6_<k>.pt). Not cmu_mb and asf: no flips
+# (rot_over90 0.0% and 0.3%). R6=... FROM_ROUND=6 runs a subset (two processes side by side, models/README.md).
+R6="${R6:-daz cmu_max m21 fair CesiumMan RiggedFigure Stamenov_girl Quaternius_Wizard Quaternius_Robot}"
+R6_DEFAULT="3e-4:2000:3000 1e-4:8000:10 1e-4:8000:10"
+declare -A R6_PASSES=([Quaternius_Robot]="$R6_DEFAULT 1e-4:8000:10 1e-4:16000:10 1e-4:16000:10")
+if [ "$FROM_ROUND" -le 6 ]; then
+for s in $R6; do
+  init="$M/${s}_bf16.upew" k=0 input=joints
+  [[ " $R5 " == *" $s "* ]] && input=bones
+  for pass in ${R6_PASSES[$s]:-$R6_DEFAULT}; do
+    k=$((k + 1))
+    IFS=: read -r lr steps weight <<< "$pass"
+    out="runs/${s}_r6_$k"
+    # shellcheck disable=SC2046,SC2086
+    $T topology --core "$M/core.upew" $(data_args "$s") ${R5_FLAGS[$s]:-} --init "$init" --parts ik --ik-input "$input" \
+       --lambda-worst 0.1 --rot-loss matrix --lambda-rot "$weight" --lr "$lr" --steps "$steps" --out "$out.pt" \
+       --json "$out.train.json" 2> "$out.log"
+    init="$out.pt"
+  done
+  $T export --core "$M/core_bf16.upew" --topology "$init" --out "$M/${s}_bf16.upew" --dtype bf16
+done
+fi  # round 6
+shipped() {  # the checkpoint each shipped module was exported from: the last pass of round 6, 5 or 4, else round 3's
   local more="${R4_MORE[$1]:-}" passes
-  if [[ " $R5 " == *" $1 "* ]]; then
+  if [[ " $R6 " == *" $1 "* ]]; then
+    read -ra passes <<< "${R6_PASSES[$1]:-$R6_DEFAULT}"
+    echo "runs/$1_r6_${#passes[@]}.pt"
+  elif [[ " $R5 " == *" $1 "* ]]; then
     read -ra passes <<< "${R5_PASSES[$1]}"
     echo "runs/$1_r5_${#passes[@]}.pt"
   elif [[ " $R4 " == *" $1 "* ]]; then echo "runs/$1_r4${more##* }.pt"; else echo "runs/$1_r3.pt"; fi
 }
-if [ "$FROM_ROUND" -ge 5 ]; then  # round 5 alone: re-measure its modules into the existing eval.json
+if [ "$FROM_ROUND" -ge 5 ]; then  # rounds 5-6 alone: re-measure round 6's modules (round 5's among them)
   # shellcheck disable=SC2046
-  $T eval --core "$M/core.upew" --skip-ae --topology $(for s in $R5; do shipped "$s"; done) --json "$M/eval.json" --update
+  $T eval --core "$M/core.upew" --skip-ae --topology $(for s in $R6; do shipped "$s"; done) --json "$M/eval.json" --update
   exit 0
 fi
 # shellcheck disable=SC2046

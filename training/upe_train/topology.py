@@ -23,7 +23,7 @@ Loss (positions in centimetres, mean squared over joints and coordinates):
            free (a parent turned 180 deg about its one child bone, the child turned back, gives the
            same joints), and the raw-6D term cannot pull a flipped joint back: its gradient
            shrinks the 6D vector through zero, where the rotation is undefined and the position
-           term pushes back (measured: 15% of daz's test joint rotations more than 90 deg off);
+           term pushes back (measured: 20% of daz's test joint rotations more than 90 deg off);
            on the matrices the way back is a continuous turn.
            (o' = offsets with bone-length variation: global x[0.85, 1.15] and
             per-bone x[0.9, 1.1], with ``offset_aug_deg`` each also turned by a random
