@@ -240,27 +240,17 @@ def test_rotation_error_is_the_angle_between_rotations():
     assert np.allclose(got.numpy(), ang, atol=1e-4)
 
 
-def test_rotation_first_training_gets_the_rotations_the_joints_leave_free(fair):
-    """Joint positions leave a bone's twist free; r trained on them with the raw-6D term at the
-    default weight gets positions and not rotations. The rotation term on the matrices, weighted
-    up (round 6 of train_all.sh starts r that way, --reset-ik), gets the captured rotations; and
-    --reset-ik starts r afresh while f and g stay."""
-    import copy
-
+def test_rotation_term_on_the_matrices_gets_the_rotations_the_joints_leave_free(fair):
+    """Joint positions leave a bone's twist free: r trained on them with the raw-6D term at its
+    default weight gets the positions and not the rotations; with the term on the rotation
+    matrices weighted up (round 6's first pass in train_all.sh) it gets the captured rotations."""
     core = models.Core(width=16)
 
-    def cfg(steps=400, **kw):
-        return topology.TopoConfig(steps=steps, width=16, ik_width=64, batch=128, seed=2, parts="ik", pose_aug=0.0,
-                                   **kw)
+    def cfg(**kw):
+        return topology.TopoConfig(steps=400, width=16, ik_width=64, batch=128, seed=2, parts="ik", pose_aug=0.0, **kw)
 
     plain, _ = topology.train_topology(fair, core, cfg(), progress=False)
-    fresh, _ = topology.train_topology(fair, core, cfg(steps=0, reset_ik=True), model=copy.deepcopy(plain),
-                                       progress=False)
-    assert not any(torch.equal(a, b) for a, b in zip(plain.ik.parameters(), fresh.ik.parameters()))
-    first, _ = topology.train_topology(fair, core, cfg(rot_loss="matrix", lambda_rot=1000.0, reset_ik=True),
-                                       model=copy.deepcopy(plain), progress=False)
-    for n in ("f", "g"):
-        assert all(torch.equal(a, b) for a, b in zip(getattr(plain, n).parameters(), getattr(first, n).parameters()))
+    first, _ = topology.train_topology(fair, core, cfg(rot_loss="matrix", lambda_rot=1000.0), progress=False)
     a, b = (topology.eval_topology(m, fair, split="train")["ik"] for m in (plain, first))
-    print(f"rotation error: {a['rot_err_deg']:.1f} deg (6D term), {b['rot_err_deg']:.1f} deg (rotation first)")
+    print(f"rotation error: {a['rot_err_deg']:.1f} deg (6D term), {b['rot_err_deg']:.1f} deg (matrix term x1000)")
     assert b["rot_err_deg"] < 0.5 * a["rot_err_deg"]

@@ -580,7 +580,6 @@ class TopoConfig:
     ik_width: int = 512
     ik_bones: bool = False  # r's first layer trained on bone vectors (TopologyModule.enable_bone_inputs)
     rot_loss: str = "6d"  # IK rotation term on the raw 6D output ("6d") or on the rotation matrices ("matrix")
-    reset_ik: bool = False  # r starts afresh (f, g and the normalisation of a given model kept)
     log_every: int = 50
 
 
@@ -599,11 +598,7 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
         if cfg.ik_bones:
             model.enable_bone_inputs(data.arrays("train")[0], keep_function=False)
     elif cfg.ik_bones and not model.bone_inputs:
-        model.enable_bone_inputs(data.arrays("train")[0], keep_function=not cfg.reset_ik)
-    if model is not None and cfg.reset_ik:
-        for lin in model.ik.modules():
-            if isinstance(lin, nn.Linear):
-                lin.reset_parameters()
+        model.enable_bone_inputs(data.arrays("train")[0])
     parts = set(cfg.parts.split(","))
     params = []
     for n in ("f", "g", "ik"):
