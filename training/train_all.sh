@@ -203,7 +203,7 @@ fi  # round 5
 # (rot_over90 0.0% and 0.3%). R6=... FROM_ROUND=6 runs a subset (two processes side by side, models/README.md).
 R6="${R6:-daz cmu_max m21 fair CesiumMan RiggedFigure Stamenov_girl Quaternius_Wizard Quaternius_Robot}"
 R6_DEFAULT="3e-4:2000:3000 1e-4:8000:10 1e-4:8000:10"
-declare -A R6_PASSES=([Quaternius_Robot]="$R6_DEFAULT 1e-4:8000:10 1e-4:16000:10 1e-4:16000:10")
+declare -A R6_PASSES=([Quaternius_Robot]="$R6_DEFAULT 1e-4:8000:10 1e-4:16000:10 1e-4:16000:10 1e-4:16000:10")
 if [ "$FROM_ROUND" -le 6 ]; then
 for s in $R6; do
   init="$M/${s}_bf16.upew" k=0 input=joints
@@ -219,6 +219,9 @@ for s in $R6; do
     init="$out.pt"
   done
   $T export --core "$M/core_bf16.upew" --topology "$init" --out "$M/${s}_bf16.upew" --dtype bf16
+  if [ "$s" = m21 ]; then  # the f32 golden module (round 3) follows
+    $T export --core "$M/core.upew" --topology "$init" --out "$M/m21.upew"
+  fi
 done
 fi  # round 6
 shipped() {  # the checkpoint each shipped module was exported from: the last pass of round 6, 5 or 4, else round 3's

@@ -70,7 +70,8 @@ def test_tiny_topology_training_export_and_golden(fair, tmp_path):
     m2, h2 = topology.train_topology(fair, core, cfg, progress=False)
     assert h["loss"] == h2["loss"] and h["loss"][-1] < h["loss"][0]
     r = topology.eval_topology(m, fair, core)
-    assert set(r["ik"]) == {"mpjpe_cm", "acc10", "acc5", "acc1", "frames"} and r["ik"]["frames"] > 0
+    assert set(r["ik"]) == {"mpjpe_cm", "acc10", "acc5", "acc1", "frames", "rot_err_deg", "rot_over90"}
+    assert r["ik"]["frames"] > 0 and 0 <= r["ik"]["rot_over90"] <= 1 and 0 <= r["ik"]["rot_err_deg"] <= 180
     # parts trainable alone: ik only leaves f and g untouched
     f0 = m.f.layers[0].weight.clone()
     topology.train_topology(fair, core, topology.TopoConfig(steps=3, parts="ik", batch=16), model=m, progress=False)
