@@ -203,7 +203,8 @@ fi  # round 5
 # (rot_over90 0.0% and 0.3%). R6=... FROM_ROUND=6 runs a subset (two processes side by side, models/README.md).
 R6="${R6:-daz cmu_max m21 fair CesiumMan RiggedFigure Stamenov_girl Quaternius_Wizard Quaternius_Robot}"
 R6_DEFAULT="3e-4:2000:3000 1e-4:8000:10 1e-4:8000:10"
-declare -A R6_PASSES=([Quaternius_Robot]="$R6_DEFAULT 1e-4:8000:10 1e-4:16000:10 1e-4:16000:10 1e-4:16000:10")
+declare -A R6_PASSES=([Quaternius_Robot]="$R6_DEFAULT 1e-4:8000:10 1e-4:16000:10 1e-4:16000:10 1e-4:16000:10
+  1e-4:16000:10")
 if [ "$FROM_ROUND" -le 6 ]; then
 for s in $R6; do
   init="$M/${s}_bf16.upew" k=0 input=joints
