@@ -70,7 +70,8 @@ def test_tiny_topology_training_export_and_golden(fair, tmp_path):
     m2, h2 = topology.train_topology(fair, core, cfg, progress=False)
     assert h["loss"] == h2["loss"] and h["loss"][-1] < h["loss"][0]
     r = topology.eval_topology(m, fair, core)
-    assert set(r["ik"]) == {"mpjpe_cm", "acc10", "acc5", "acc1", "frames", "rot_err_deg", "rot_over90"}
+    assert set(r["ik"]) == {"mpjpe_cm", "acc10", "acc5", "acc1", "frames", "rot_err_deg", "rot_over90", "height_m",
+                            "mpjpe_cm_170cm", "acc5_170cm"}
     assert r["ik"]["frames"] > 0 and 0 <= r["ik"]["rot_over90"] <= 1 and 0 <= r["ik"]["rot_err_deg"] <= 180
     # parts trainable alone: ik only leaves f and g untouched
     f0 = m.f.layers[0].weight.clone()
@@ -255,3 +256,47 @@ def test_rotation_term_on_the_matrices_gets_the_rotations_the_joints_leave_free(
     a, b = (topology.eval_topology(m, fair, split="train")["ik"] for m in (plain, first))
     print(f"rotation error: {a['rot_err_deg']:.1f} deg (6D term), {b['rot_err_deg']:.1f} deg (matrix term x1000)")
     assert b["rot_err_deg"] < 0.5 * a["rot_err_deg"]
+
+
+def test_mirrored_rotations_give_the_mirrored_pose(fair):
+    """--mirror-aug: M R_partner M (M = diag(-1, 1, 1)) on a left-right symmetric skeleton is the
+    mirror image of the pose (x -> -x, sides swapped), in the canonical facing, and mirroring twice
+    gives the rotations back; a skeleton that is not symmetric is refused with the joint named."""
+    swap = topology.mirror_map(fair.names, fair.parents, fair.skel_offsets)
+    i = fair.names.index
+    assert swap[i("LeftUpLeg")] == i("RightUpLeg") and swap[i("RightHand")] == i("LeftHand")
+    assert swap[0] == 0 and all(swap[swap[j]] == j for j in range(fair.joints))
+    Q, A, R, O = (torch.from_numpy(x[:64]) for x in fair.arrays("train"))
+    Rm = topology.mirror_rotations(R, swap)
+    q = topology.fk_torch(Rm, O, fair.parents)
+    assert float((q - Q[:, swap] * torch.tensor([-1.0, 1.0, 1.0])).abs().max()) < 1e-5
+    hips = q[:, fair.lhip] - q[:, fair.rhip]
+    assert bool((hips[:, 0] > 0).all()) and float(hips[:, 2].abs().max()) < 1e-5
+    assert torch.allclose(topology.mirror_rotations(Rm, swap), R, atol=1e-6)
+    assert torch.allclose(Rm @ Rm.transpose(-1, -2), torch.eye(3).expand_as(Rm), atol=1e-5)
+    bent = fair.skel_offsets.copy()
+    bent[i("LeftForeArm")] = bent[i("LeftForeArm")][[1, 0, 2]]  # the left forearm turned 90 degrees
+    with pytest.raises(ValueError, match="LeftForeArm"):
+        topology.mirror_map(fair.names, fair.parents, bent)
+    with pytest.raises(ValueError, match="no side pairs"):
+        topology.mirror_map([f"j{k}" for k in range(fair.joints)], fair.parents, fair.skel_offsets)
+    cfg = topology.TopoConfig(steps=3, width=16, ik_width=32, batch=32, parts="ik", mirror_aug=1.0)
+    _, hist = topology.train_topology(fair, models.Core(width=16), cfg, progress=False)
+    assert hist["steps"] == 3 and np.isfinite(hist["loss"]).all()
+
+
+def test_rest_height_and_the_figures_on_a_170cm_body(fair):
+    """eval's height-normalised IK figures: the rest height is the y extent of the rest pose
+    (conventions.rest_positions, an independent FK), and scales with the offsets."""
+    from upe_train import conventions
+
+    O = torch.from_numpy(fair.arrays("test")[3][:4])
+    y = conventions.rest_positions(fair.parents, O[0].double().numpy())[:, 1]
+    h = topology.rest_height(O, fair.parents)
+    assert np.allclose(h.numpy(), y.max() - y.min(), atol=1e-5) and 1.0 < float(h[0]) < 2.2
+    assert torch.allclose(topology.rest_height(2 * O, fair.parents), 2 * h)
+    m, _ = topology.train_topology(fair, models.Core(width=16), topology.TopoConfig(
+        steps=2, width=16, ik_width=32, batch=32, parts="ik"), progress=False)
+    ik = topology.eval_topology(m, fair)["ik"]
+    assert ik["height_m"] == pytest.approx(float(h[0]), rel=1e-4)  # one subject: one height
+    assert ik["mpjpe_cm_170cm"] == pytest.approx(ik["mpjpe_cm"] * 1.70 / ik["height_m"], rel=1e-4)

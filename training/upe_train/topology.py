@@ -489,6 +489,41 @@ def augment_rotations(R: torch.Tensor, gen: torch.Generator, is_end: torch.Tenso
     return _axis_angle_matrix(v) @ Rm
 
 
+def mirror_map(names: Sequence[str], parents: Sequence[int], offsets: np.ndarray, tol: float = 0.05) -> List[int]:
+    """Each joint's left-right partner (itself on the centre line), by name (LeftArm / RightArm,
+    lShldr / rShldr, Foot.L / Foot.R, ...). Mirrored rotations (``mirror_rotations``) make the
+    mirrored pose only if the rest offsets [Js, 3] (``parents`` first) are mirror images (x -> -x) of each other:
+    checked, within ``tol`` of the skeleton's size (a glTF character is rarely exactly symmetric;
+    the Robot's elbows are 8 cm off mirror images, on its 3.0 m rest height)."""
+    idx = {n: i for i, n in enumerate(names)}
+    swap = list(range(len(names)))
+    for i, n in enumerate(names):
+        try:
+            m = anchor._lr(n)
+        except ValueError:
+            continue
+        if m != n and m in idx:
+            swap[i], swap[idx[m]] = idx[m], i
+    o = np.asarray(offsets, np.float64).copy()
+    o[0] = 0.0  # the root's offset is its place in the world, not a bone
+    rest_y = conventions.rest_positions(list(parents), o)[:, 1]
+    size = rest_y.max() - rest_y.min()  # the rest height
+    gap = np.linalg.norm(o[swap] * [-1.0, 1.0, 1.0] - o, axis=1)
+    if swap == list(range(len(names))) or gap.max() > tol * size:
+        j = int(gap.argmax())
+        raise ValueError(f"skeleton is not left-right symmetric: no side pairs by name, or {names[j]}'s rest offset "
+                         f"is {gap[j]:.3f} from its mirrored partner's ({names[swap[j]]}), over {tol * size:.3f}")
+    return swap
+
+
+def mirror_rotations(R: torch.Tensor, swap: Sequence[int]) -> torch.Tensor:
+    """Local rotations [B, J, 3, 3] of the left-right mirrored pose (x -> -x, sides swapped):
+    M R_partner M with M = diag(-1, 1, 1); on a symmetric skeleton (``mirror_map``) its FK is the
+    mirror image, and a canonical facing stays canonical."""
+    M = torch.tensor([-1.0, 1.0, 1.0])
+    return R[:, list(swap)] * M[:, None] * M[None, :]
+
+
 def fk_global(R: torch.Tensor, off: torch.Tensor, parents: Sequence[int]):
     """fk_torch that also returns the world rotations [B, J, 3, 3]."""
     G = [R[:, 0]]
@@ -571,6 +606,7 @@ class TopoConfig:
     offset_aug: float = 1.0  # IK: bone-length augmentation amount (0: a glTF character's one fixed skeleton)
     offset_aug_deg: float = 0.0  # IK: bone directions varied too (augment_bone_lengths), for unseen subjects
     pose_aug: float = 0.5  # fraction of each IK batch with mixed / perturbed rotations (augment_rotations)
+    mirror_aug: float = 0.0  # fraction of each IK batch left-right mirrored (mirror_rotations; symmetric skeletons)
     fg_aug: float = 0.0  # fraction of each f/g batch replaced by augment_pairs (0: the shipped v1 modules)
     lambda_ae: float = 0.5
     ae_every: int = 4  # L_ae (a pass through the 2.8M-parameter core) on every n-th step only
@@ -611,6 +647,7 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
     Q, A, R, O = (torch.from_numpy(x) for x in data.arrays("train"))
     is_end = torch.tensor([n.endswith("_end") for n in data.names])
     amap = data.anchor_map() if cfg.fg_aug > 0 else None
+    swap = mirror_map(data.names, data.parents, data.skel_offsets) if cfg.mirror_aug > 0 else None
     hist = {"loss": [], "seconds": 0.0}
     t0 = time.time()
     steps, step, sched, bar = cfg.steps, 0, None, None
@@ -656,10 +693,13 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
                 o2 = o.clone()
             half = o.shape[0] // 2  # half the batch keeps the captured proportions
             o2[:half] = o[:half]
+            if swap is not None:
+                flip = torch.rand(rr.shape[0], generator=gen) < cfg.mirror_aug
+                rr = torch.where(flip[:, None, None, None], mirror_rotations(rr, swap), rr)
             if cfg.pose_aug > 0:
                 rr = augment_rotations(rr, gen, is_end, frac=cfg.pose_aug)
             q2 = fk_torch(rr, o2, data.parents)
-            if cfg.pose_aug > 0:
+            if cfg.pose_aug > 0 or swap is not None:  # the mirrored hips of a near-symmetric skeleton: not quite +X
                 rr, q2 = refacing(rr, q2, data.lhip, data.rhip)
             r6 = rr[..., :, :2].transpose(-1, -2).reshape(rr.shape[0], rr.shape[1], 6)
             p6, Rp, pos = model.solve(q2, o2)
@@ -690,6 +730,15 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
 # --------------------------------------------------------------------------- evaluation
 
 
+HUMAN_HEIGHT_M = 1.70  # eval's body-height-normalised IK figures (mpjpe_cm_170cm, acc5_170cm)
+
+
+def rest_height(off: torch.Tensor, parents: Sequence[int]) -> torch.Tensor:
+    """Height [B] of the rest pose (identity rotations) of offsets [B, J, 3]: highest joint minus lowest."""
+    y = fk_torch(torch.eye(3).expand(*off.shape[:2], 3, 3), off, parents)[..., 1]
+    return y.max(-1).values - y.min(-1).values
+
+
 def rotation_error_deg(Ra: torch.Tensor, Rb: torch.Tensor) -> torch.Tensor:
     """Angle of Ra^T Rb in degrees, [...] from rotation matrices [..., 3, 3]."""
     c = (torch.einsum("...ik,...ik->...", Ra, Rb) - 1) / 2  # trace(Ra^T Rb) = sum of elementwise products
@@ -703,20 +752,22 @@ def eval_topology(model: TopologyModule, data: TopoData, core: Optional[models.C
     per joint (all Js joints incl. End Sites; the root is 0 by construction);
     accuracy at X cm = fraction of frames whose worst joint is within X cm; the
     rotations against the captured ones (``rot_err_deg``: mean angle over joints and
-    frames, End Sites left out; ``rot_over90``: the fraction more than 90 deg off).
-    Also f (anchor MPJPE, 52 joints), g (skeleton MPJPE) and, with a core,
+    frames, End Sites left out; ``rot_over90``: the fraction more than 90 deg off), and
+    the position figures on a body of 1.70 m (``mpjpe_cm_170cm``, ``acc5_170cm``; ``height_m``
+    the mean rest height). Also f (anchor MPJPE, 52 joints), g (skeleton MPJPE) and, with a core,
     g(core(f(Q))) (the full autoencoding loop)."""
     model.eval()
     Q, A, R, O = (torch.from_numpy(x) for x in data.arrays(split))
     out = {"split": split, "frames": int(Q.shape[0])}
     if Q.shape[0] == 0:
         return out
-    e, ef, eg, eae, rot = [], [], [], [], []
+    e, ef, eg, eae, rot, height = [], [], [], [], [], []
     is_end = torch.tensor([n.endswith("_end") for n in data.names])  # End Sites: no rotation of their own
     for i in range(0, Q.shape[0], 2048):
         q, a, o = Q[i:i + 2048], A[i:i + 2048], O[i:i + 2048]
         _, Rp, pos = model.solve(q, o)
         e.append((pos - q).norm(dim=-1))
+        height.append(rest_height(o, data.parents))
         rot.append(rotation_error_deg(Rp, R[i:i + 2048])[:, ~is_end])
         ef.append((model.to_anchor(q) - a).norm(dim=-1).mean(-1))
         eg.append((model.from_anchor(a) - q).norm(dim=-1).mean(-1))
@@ -727,6 +778,12 @@ def eval_topology(model: TopologyModule, data: TopoData, core: Optional[models.C
     out["ik"] = {"mpjpe_cm": float(err.mean()), "acc10": float((worst <= 10).float().mean()),
                  "acc5": float((worst <= 5).float().mean()), "acc1": float((worst <= 1).float().mean()),
                  "frames": int(err.shape[0])}
+    # The same errors as on a body of 1.70 m (the paper's human figures; the Robot is 3.0 m tall, so the
+    # same angular precision gives it 1.8x the centimetres): each frame scaled by 1.70 / its rest height.
+    to170 = HUMAN_HEIGHT_M / torch.cat(height)[:, None]
+    out["ik"]["height_m"] = float(torch.cat(height).mean())
+    out["ik"]["mpjpe_cm_170cm"] = float((err * to170).mean())
+    out["ik"]["acc5_170cm"] = float((worst * to170[:, 0] <= 5).float().mean())
     ang = torch.cat(rot)  # the joints leave twists free: the rotations are measured apart
     out["ik"]["rot_err_deg"] = float(ang.mean())
     out["ik"]["rot_over90"] = float((ang > 90).float().mean())
