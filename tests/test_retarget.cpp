@@ -219,8 +219,7 @@ TEST_CASE("retarget: golden files, every stage (fp32 and 16-bit weights)") {
     ks.rest_translations[0] = glm::vec3(0.0f);
     for (int t = 0; t < N; ++t) {
       std::vector<glm::quat> R(static_cast<std::size_t>(J));
-      for (int j = 0; j < J; ++j)
-        R[static_cast<std::size_t>(j)] = upe::quat_from_6d(&gr6[static_cast<std::size_t>((t * J + j) * 6)]);
+      mod.local_rotations_from_6d(&gr6[static_cast<std::size_t>(t * J * 6)], R.data());  // ik.frame applied
       std::vector<glm::vec3> p(static_cast<std::size_t>(J));
       const glm::vec3 zero(0.0f);
       upe::FkJob fk{&ks, 1, R, upe::Span<const glm::vec3>(&zero, 1), {}, p, {}};
@@ -286,10 +285,12 @@ TEST_CASE("retarget: golden files, every stage (fp32 and 16-bit weights)") {
                                         std::vector<float>(gG.begin() + t * J * 3, gG.begin() + (t + 1) * J * 3)));
       // Root: facing applied; compare the rest in the normalised frame.
       R[0] = glm::normalize(upe::quat_y(-fr.theta) * R[0]);
+      std::vector<glm::quat> want(static_cast<std::size_t>(J));
+      mod.local_rotations_from_6d(&gr6[static_cast<std::size_t>(t * J * 6)], want.data());
       for (int j = 0; j < J; ++j) {
         if (mod.is_end_site(j)) continue;
-        const glm::quat want = upe::quat_from_6d(&gr6[static_cast<std::size_t>((t * J + j) * 6)]);
-        e2e_r = std::max(e2e_r, double(1.0f - std::fabs(glm::dot(want, R[static_cast<std::size_t>(j)]))));
+        const std::size_t k = static_cast<std::size_t>(j);
+        e2e_r = std::max(e2e_r, double(1.0f - std::fabs(glm::dot(want[k], R[k]))));
       }
       // Root translation = the captured root (root_scale 1).
       CHECK(glm::length(root - P[static_cast<std::size_t>(mod.root())]) < 1e-4f);

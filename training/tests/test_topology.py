@@ -134,22 +134,31 @@ def test_asf_amc_matches_bvh_of_the_same_take():
         assert np.abs(a.rotations[:n, a.skeleton.names.index(x)] - b.rotations[:n, b.skeleton.names.index(y)]).max() < 1e-4
 
 
-def test_contract_reference_reproduces_golden(fair, tmp_path):
-    """The numpy reference of MODULE_CONTRACT.md (no torch models) matches the golden file."""
+@pytest.mark.parametrize("frame", ["local", "global"])
+def test_contract_reference_reproduces_golden(fair, tmp_path, frame):
+    """The numpy reference of MODULE_CONTRACT.md (no torch models) matches the golden file, for r's
+    rotations local or in the normalised frame (KVAL ik.frame)."""
     from upe_train import contract_ref
+    from upe_train.export import upe_weights
 
     torch.manual_seed(0)
     core = models.Core(width=40)
     P = fair.arrays("train")[1][:512]
     core.set_stats(*train.core_stats(P, np.broadcast_to(fair.anchor_offsets, P.shape).astype(np.float32),
                                      torch.Generator().manual_seed(0)))
-    m, _ = topology.train_topology(fair, core, topology.TopoConfig(steps=3, width=24, ik_width=24, batch=32),
-                                   progress=False)
+    m, _ = topology.train_topology(fair, core, topology.TopoConfig(steps=3, width=24, ik_width=24, batch=32,
+                                                                   ik_frame=frame), progress=False)
     cp, mp, gp = (str(tmp_path / n) for n in ("c.upew", "m.upew", "g.upew"))
     cid = export.export_core(core, cp, dtype="bf16")
     export.export_topology(m, fair, mp, cid, dtype="bf16")
     export.write_golden(cp, mp, fair.clips[-1].world[:4].astype(np.float64), gp)
+    assert upe_weights.read(mp).values["ik.frame"] == frame
     assert contract_ref.check(cp, mp, gp) < 1e-4
+    g = upe_weights.read(gp).tensors
+    N, off = len(g["golden.r6"]), torch.from_numpy(g["golden.ik_offsets"].reshape(1, -1, 3)).expand(4, -1, -1)
+    raw = topology.fk_torch(matrix_from_6d_torch(torch.from_numpy(g["golden.r6"]).view(N, -1, 6)), off, fair.parents)
+    differs = float((raw.reshape(N, -1) - torch.from_numpy(g["golden.fk"])).abs().max()) > 1e-3
+    assert differs == (frame == "global")  # the frame was applied, not ignored by both sides
 
 
 def test_worst_joint_term_lowers_the_worst_joint_error(fair):
@@ -300,3 +309,16 @@ def test_rest_height_and_the_figures_on_a_170cm_body(fair):
     ik = topology.eval_topology(m, fair)["ik"]
     assert ik["height_m"] == pytest.approx(float(h[0]), rel=1e-4)  # one subject: one height
     assert ik["mpjpe_cm_170cm"] == pytest.approx(ik["mpjpe_cm"] * 1.70 / ik["height_m"], rel=1e-4)
+
+
+def test_local_rotations_from_rotations_in_the_root_frame(fair):
+    """--ik-frame global: r's rotations in the normalised frame become the local ones the file's
+    consumers expect (R_j = G_parent^T G_j), the inverse of FK's composition."""
+    Q, A, R, O = (torch.from_numpy(x[:64]) for x in fair.arrays("train"))
+    _, G = topology.fk_global(R, O, fair.parents)
+    assert float((topology.local_from_global(G, fair.parents) - R).abs().max()) < 1e-5
+    m = topology.TopologyModule(fair.joints, fair.parents, width=16, ik_width=32)
+    m.set_ik_global(True)
+    r6, Rl, pos = m.solve(Q, O)
+    Gm = matrix_from_6d_torch(r6)  # what r said, in the root frame
+    assert torch.allclose(topology.fk_global(Rl, O, fair.parents)[1], Gm, atol=1e-5)

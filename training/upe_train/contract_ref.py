@@ -65,9 +65,14 @@ def run(core_path: str, module_path: str, world: np.ndarray) -> dict:
     off[0] = 0
     r6 = net(m, "ik", np.concatenate([G, np.repeat(off.reshape(1, -1), N, 0)], 1))
     R = matrix_from_6d(r6.reshape(N, Js, 6))
+    parents = list(m.skeleton["parents"])
+    if v.get("ik.frame", "local") == "global":  # rotations in the normalised frame: R_j = G_parent^T G_j
+        Gr = R.copy()
+        for j in range(1, Js):
+            R[:, j] = Gr[:, parents[j]].transpose(0, 2, 1) @ Gr[:, j]
     return {"golden.root_track": track, "golden.joints": Q.reshape(N, -1), "golden.anchor": A, "golden.z": z,
             "golden.z_o": zo, "golden.offsets": od, "golden.anchor_rec": rec, "golden.anchor_target": At,
-            "golden.g": G, "golden.r6": r6, "golden.fk": fk(R, off, list(m.skeleton["parents"])).reshape(N, -1)}
+            "golden.g": G, "golden.r6": r6, "golden.fk": fk(R, off, parents).reshape(N, -1)}
 
 
 def check(core_path: str, module_path: str, golden_path: str) -> float:

@@ -73,7 +73,9 @@ def export_topology(model, data, path: str, core_id: int, dtype: str = "f32", tr
         "topology.end_sites": "included", "topology.norm": "v1",
         "topology.train_dirs": json.dumps(list(train_dirs)),
         "ik.output": "6D per joint (End Sites included), rotation.hpp convention [R00,R10,R20,R01,R11,R21]; "
-                     "full local rotations, root in the facing frame",
+                     + ("rotations in the normalised frame, local = G_parent^T G_j" if model.ik_global else
+                        "full local rotations, root in the facing frame"),
+        "ik.frame": "global" if model.ik_global else "local",
         "ik.input": "[normalised joints Js*3 | SKEL rest offsets Js*3 with joint 0 zeroed], metres",
     })
     values.update(extra_values or {})
@@ -107,6 +109,7 @@ def load_topology_file(path: str):
     m = topology.TopologyModule(Js, list(sk["parents"]), f.tensors["f.0.weight"].shape[0],
                                 f.tensors["ik.0.weight"].shape[0])
     _load_mlps(f, {"f": m.f, "g": m.g, "ik": m.ik})
+    m.set_ik_global(v.get("ik.frame", "local") == "global")
     n = f.norms
     m.set_stats(n["f.input_mean"], n["f.input_std"], n["ik.input_mean"][Js * 3:], n["ik.input_std"][Js * 3:],
                 n["f.output_mean"], n["f.output_std"])
@@ -124,7 +127,6 @@ def write_golden(core_path: str, module_path: str, world: np.ndarray, out_path: 
     import torch
 
     from . import normalise, topology
-    from .rotations import matrix_from_6d_torch
 
     core = load_core(core_path)
     core.eval()
@@ -152,7 +154,7 @@ def write_golden(core_path: str, module_path: str, world: np.ndarray, out_path: 
         ik_in = torch.cat([(G.flatten(1) - mod.j_mean) / mod.j_std, (O.flatten(1) - mod.o_mean) / mod.o_std], 1)
         r6 = mod.ik6(G, O)
         r6q = mod.ik6(q, O)
-        fk = topology.fk_torch(matrix_from_6d_torch(r6), O, data.parents)
+        fk = topology.fk_torch(mod.local_rotations(r6), O, data.parents)
     t = {
         "golden.world_joints": world.astype(np.float32), "golden.root_track": track.astype(np.float32),
         "golden.start": np.asarray(start, np.float32), "golden.joints": Q.reshape(N, -1).astype(np.float32),

@@ -321,6 +321,13 @@ def load_dirs(dirs: Sequence[str], root: str = dataset.DATA_ROOT, minutes: Optio
 # --------------------------------------------------------------------------- model
 
 
+def local_from_global(G: torch.Tensor, parents: Sequence[int]) -> torch.Tensor:
+    """Local rotations [B, J, 3, 3] from rotations in the root's frame: R_0 = G_0, R_j = G_p^T G_j."""
+    p = [max(q, 0) for q in parents]
+    R = G[:, p].transpose(-1, -2) @ G
+    return torch.cat([G[:, :1], R[:, 1:]], 1)
+
+
 def fk_torch(R: torch.Tensor, off: torch.Tensor, parents: Sequence[int]) -> torch.Tensor:
     """Joint positions [B, J, 3], root at the origin, from local rotations [B, J, 3, 3]
     and offsets [B, J, 3] (contract: G_j = G_p R_j, p_j = p_p + G_p o_j)."""
@@ -338,6 +345,7 @@ class TopologyModule(nn.Module):
         for n, k in (("j_mean", J3), ("j_std", J3), ("o_mean", J3), ("o_std", J3), ("a_mean", models.POSE),
                      ("a_std", models.POSE)):
             self.register_buffer(n, torch.zeros(k) if n.endswith("mean") else torch.ones(k))
+        self.register_buffer("ik_frame_global", torch.zeros((), dtype=torch.bool))
 
     @property
     def f(self):
@@ -415,10 +423,26 @@ class TopologyModule(nn.Module):
             lin.weight[:, :J3] = (W[:, :J3] @ A).float()
         return net
 
-    def solve(self, Q, off):
-        """(6D [B, J, 6], rotations [B, J, 3, 3], FK positions [B, J, 3])."""
-        r6 = self.ik6(Q, off)
+    # r's 6D outputs are each joint's *local* rotation (the file's contract), or with ``ik_global`` its
+    # rotation in the normalised frame (G_j), the local ones following as G_parent^T G_j. Why: a joint's
+    # global rotation sets its bone's direction on its own, while a local one also carries every error of
+    # the joints above it, so the subtree swings with each ancestor's mistake.
+    @property
+    def ik_global(self) -> bool:
+        return bool(self.ik_frame_global)
+
+    def set_ik_global(self, on: bool) -> None:
+        self.ik_frame_global.fill_(bool(on))
+
+    def local_rotations(self, r6: torch.Tensor) -> torch.Tensor:
+        """r's 6D output [B, J, 6] as local rotations [B, J, 3, 3] (the file's ik.frame applied)."""
         R = matrix_from_6d_torch(r6)
+        return local_from_global(R, self.parents) if self.ik_global else R
+
+    def solve(self, Q, off):
+        """(6D [B, J, 6], local rotations [B, J, 3, 3], FK positions [B, J, 3])."""
+        r6 = self.ik6(Q, off)
+        R = self.local_rotations(r6)
         return r6, R, fk_torch(R, off, self.parents)
 
     def norms(self) -> Dict[str, np.ndarray]:
@@ -616,6 +640,7 @@ class TopoConfig:
     ik_width: int = 512
     ik_bones: bool = False  # r's first layer trained on bone vectors (TopologyModule.enable_bone_inputs)
     rot_loss: str = "6d"  # IK rotation term on the raw 6D output ("6d") or on the rotation matrices ("matrix")
+    ik_frame: str = ""  # r's outputs, "local" or "global" (TopologyModule.solve); a change starts r anew; "": keep
     log_every: int = 50
 
 
@@ -631,6 +656,14 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
     if model is None:
         model = TopologyModule(data.joints, data.parents, cfg.width, cfg.ik_width)
         model.set_stats(*topology_stats(data, gen), core.pose_mean.numpy(), core.pose_std.numpy())
+        if cfg.ik_bones:
+            model.enable_bone_inputs(data.arrays("train")[0], keep_function=False)
+        model.set_ik_global(cfg.ik_frame == "global")
+    elif cfg.ik_frame and (cfg.ik_frame == "global") != model.ik_global:
+        # r's outputs change meaning: it starts anew (f and g are kept)
+        for lin in model.ik.layers:
+            lin.reset_parameters()
+        model.set_ik_global(cfg.ik_frame == "global")
         if cfg.ik_bones:
             model.enable_bone_inputs(data.arrays("train")[0], keep_function=False)
     elif cfg.ik_bones and not model.bone_inputs:
@@ -820,5 +853,7 @@ def load(path: str):
     if ck.get("bone_inputs"):
         J3 = 3 * len(m["names"])
         model._set_bone_map(torch.zeros(J3, J3), torch.zeros(J3))
-    model.load_state_dict(ck["state"])
+    state = dict(ck["state"])
+    state.setdefault("ik_frame_global", torch.zeros((), dtype=torch.bool))  # checkpoints before the option
+    model.load_state_dict(state)
     return model, data, ck

@@ -20,6 +20,7 @@
 
 #include "upe/mlp/load_mlp.hpp"
 #include "upe/mlp/mlp.hpp"
+#include "upe/rotation.hpp"
 #include "upe/skeleton.hpp"
 #include "upe/span.hpp"
 #include "upe/status.hpp"
@@ -261,6 +262,13 @@ class TopologyModel {
       return Status::error(ErrorCode::bad_section, "module '%s': topology.root_height_m must be > 0", t.name_.c_str());
     if (f.has_value("topology.convention")) t.convention_ = std::string(f.value("topology.convention"));
     t.gltf_bind_form_ = f.has_value("gltf.rest") && f.value("gltf.rest") == "bind";
+    if (f.has_value("ik.frame")) {
+      const std::string_view frame = f.value("ik.frame");
+      if (frame != "local" && frame != "global")
+        return Status::error(ErrorCode::bad_section, "module '%s': ik.frame = '%.*s', expected 'local' or 'global'",
+                             t.name_.c_str(), static_cast<int>(frame.size()), frame.data());
+      t.ik_global_ = frame == "global";
+    }
     UPE_TRY(NormalisedMlp::load(f, "f", t.f_, options));
     UPE_TRY(NormalisedMlp::load(f, "g", t.g_, options));
     UPE_TRY(NormalisedMlp::load(f, "ik", t.ik_, options));
@@ -309,6 +317,21 @@ class TopologyModel {
   [[nodiscard]] Span<const float> anchor_offsets() const { return anchor_offsets_; }
   // True for End Site leaves ("<parent>_end"), whose IK output is ignored.
   [[nodiscard]] bool is_end_site(int j) const { return end_site_[static_cast<std::size_t>(j)] != 0; }
+  // r's rotations are in the normalised frame (KVAL ik.frame = global) rather than local.
+  [[nodiscard]] bool ik_frame_global() const { return ik_global_; }
+  // r's output (joint_count() * 6 floats) as local rotations (joint_count() quaternions), End
+  // Sites identity. An ik.frame = global module gives each joint's rotation G_j in the normalised
+  // frame; the local one is G_parent^-1 G_j, converted in place from the last joint back (parents
+  // precede children, so G_parent is still unconverted when its children need it).
+  void local_rotations_from_6d(const float* r6, glm::quat* R) const {
+    const std::size_t J = end_site_.size();
+    for (std::size_t j = 0; j < J; ++j) R[j] = end_site_[j] != 0 ? glm::quat(1, 0, 0, 0) : quat_from_6d(r6 + 6 * j);
+    if (!ik_global_) return;
+    for (std::size_t j = J; j-- > 1;) {
+      const int p = skeleton_.parents[j];
+      if (p >= 0 && end_site_[j] == 0) R[j] = glm::normalize(glm::conjugate(R[static_cast<std::size_t>(p)]) * R[j]);
+    }
+  }
   [[nodiscard]] const NormalisedMlp& f() const { return f_; }
   [[nodiscard]] const NormalisedMlp& g() const { return g_; }
   [[nodiscard]] const NormalisedMlp& ik() const { return ik_; }
@@ -322,6 +345,7 @@ class TopologyModel {
  private:
   std::string name_, convention_;
   bool gltf_bind_form_ = false;
+  bool ik_global_ = false;
   uint64_t core_id_ = 0;
   Skeleton skeleton_;
   int root_ = 0, left_hip_ = 0, right_hip_ = 0;

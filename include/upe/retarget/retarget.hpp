@@ -3,7 +3,8 @@
 //   source local rotations + root --FK--> world joints --normalise--> Q_S, root motion
 //   Q_S --f_S--> anchor A --encoder--> latent [z | z_o]
 //   [z | offset_proj(target anchor offsets)] --pose_decoder--> A' --g_T--> Q_T
-//   [Q_T | target offsets, root zeroed] --ik_T--> 6D --> local rotations (End Sites identity)
+//   [Q_T | target offsets, root zeroed] --ik_T--> 6D --> local rotations (End Sites identity;
+//   an ik.frame = global module's rotations are in the normalised frame: R_j = G_parent^-1 G_j)
 //   optional gradient IK refiner (FK pulled onto Q_T) --> world via the scaled root motion.
 //
 // Models (CoreModel, TopologyModel) are immutable and shared. A RetargetContext
@@ -361,7 +362,7 @@ class RetargetContext {
       timing_.root += since(t);
       t = now();
       glm::quat* R = local_rotations.data() + b * jt_;
-      rotations_from_6d(r6_.data() + b * 6 * jt_, R);
+      tgt_->local_rotations_from_6d(r6_.data() + b * 6 * jt_, R);
       const float* q = q_tgt_.data() + b * 3 * jt_;
       glm::vec3 root0(0.0f);
       if (tgt_->root() != 0) root0 = glm::vec3(q[0], q[1], q[2]);
@@ -431,7 +432,7 @@ class RetargetContext {
     t = now();
     for (std::size_t b = 0; b < B; ++b) {
       glm::quat* R = local_rotations.data() + b * jt_;
-      rotations_from_6d(r6_.data() + b * 6 * jt_, R);
+      tgt_->local_rotations_from_6d(r6_.data() + b * 6 * jt_, R);
       if (!refine) continue;
       const float* q = normalised_joints.data() + b * 3 * jt_;
       for (std::size_t j = 0; j < jt_; ++j) targets_[j] = glm::vec3(q[3 * j], q[3 * j + 1], q[3 * j + 2]);
@@ -606,11 +607,6 @@ class RetargetContext {
       if (L.locked) planted |= 1u << k;
     }
     return planted;
-  }
-
-  void rotations_from_6d(const float* r6, glm::quat* R) const {
-    for (std::size_t j = 0; j < jt_; ++j)
-      R[j] = tgt_->is_end_site(static_cast<int>(j)) ? glm::quat(1, 0, 0, 0) : quat_from_6d(r6 + 6 * j);
   }
 
   const CoreModel* core_ = nullptr;
