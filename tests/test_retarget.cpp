@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <string>
@@ -23,6 +24,8 @@
 #include "upe/retarget/model.hpp"
 #include "upe/retarget/normalise.hpp"
 #include "upe/retarget/retarget.hpp"
+#include "upe/weights/format.hpp"
+#include "upe/weights/read_file.hpp"
 
 namespace {
 
@@ -448,4 +451,31 @@ TEST_CASE("retarget: glTF character modules are marked bind-pose form, BVH modul
   CHECK(cesium.gltf_bind_form());
   CHECK(cesium.convention() == "CesiumMan");
   CHECK_FALSE(m21.gltf_bind_form());
+}
+
+TEST_CASE("retarget: ik.frame: the Robot's r gives rotations in the normalised frame; a bad value is refused") {
+  const std::string dir = std::string(UPE_TEST_DATA_DIR) + "/../../models/";
+  upe::CoreModel core;
+  REQUIRE(upe::CoreModel::load_file((dir + "core_bf16.upew").c_str(), core).is_ok());
+  upe::TopologyModel robot, m21;
+  REQUIRE(upe::TopologyModel::load_file((dir + "Quaternius_Robot_bf16.upew").c_str(), core, robot).is_ok());
+  REQUIRE(upe::TopologyModel::load_file((dir + "m21_bf16.upew").c_str(), core, m21).is_ok());
+  CHECK(robot.ik_frame_global());
+  CHECK_FALSE(m21.ik_frame_global());
+  // The same file with ik.frame = "glob4l" (checksum recomputed): refused, the key named.
+  std::vector<uint8_t> b;
+  REQUIRE(upe::read_file_bytes((dir + "Quaternius_Robot_bf16.upew").c_str(), b).is_ok());
+  const std::string text(b.begin(), b.end());
+  const std::size_t key = text.find("ik.frame");
+  REQUIRE(key != std::string::npos);
+  const std::size_t at = text.find("global", key);
+  REQUIRE(at != std::string::npos);
+  b[at + 4] = '4';
+  upe::weights_format::store_u32(b.data() + upe::weights_format::kOffChecksum, upe::detail::weights_checksum(b));
+  upe::WeightsFile f;
+  REQUIRE(upe::WeightsFile::parse(b, f).is_ok());
+  upe::TopologyModel bad;
+  const upe::Status st = upe::TopologyModel::load(f, core, bad);
+  CHECK(st.code() == upe::ErrorCode::bad_section);
+  CHECK(std::string(st.message()).find("ik.frame = 'glob4l'") != std::string::npos);
 }

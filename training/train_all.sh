@@ -5,15 +5,17 @@
 #   DIS_STEPS="3e-4:8 2e-4:12 1e-4:8 1e-4:5" R3_MIN=5 R4_STEPS=10000 training/train_all.sh
 # SKIP_CORE=1 reuses runs/core.pt; UPE_MODELS=DIR writes the models there instead of models/;
 # FROM_ROUND=3 starts at round 3 from the round-2 models already in DIR; FROM_ROUND=4 starts at round 4
-# from round 3's checkpoints in runs/; FROM_ROUND=5 runs rounds 5 and 6 from the round-4 models in DIR (fair's and
-# the Robot's round-4 files are in git: 56c591b:models/); FROM_ROUND=6 runs round 6 alone from the round-5 files
-# (in git at the commit before round 6), R6="..." a subset of its modules.
+# from round 3's checkpoints in runs/; FROM_ROUND=5 runs rounds 5 to 7 from the round-4 models in DIR (fair's and
+# the Robot's round-4 files are in git: 56c591b:models/); FROM_ROUND=6 runs rounds 6 and 7 from the round-5 files
+# (in git at the commit before round 6), R6="..." a subset of its modules; FROM_ROUND=7 round 7 alone from
+# the round-6 files (in git at the commit before round 7).
 # Round 1: core; the six BVH modules; the glTF character modules (mocap transferred onto each
 # character). Round 2: the _v2 retrains of the weak modules (f/g pose augmentation).
 # Round 3: the core continues with the disentanglement term L_dis, every shipped module continues
 # against it (from its exported round-2 file); the derived-skeleton modules of the retarget
 # metric (runs/ only, not shipped); presets. Round 4: r alone of the modules whose IK missed the target.
 # Round 5: r of the two still short, with bone-vector inputs. Round 6: r's rotations (flipped twists).
+# Round 7: the Robot's r anew, its rotations in the normalised frame.
 # Then eval (AE, IK, retarget) and the IK-vs-minutes curve.
 # Timings: models/README.md.
 set -euo pipefail
@@ -48,9 +50,10 @@ if [ "${SKIP_CORE:-0}" != 1 ]; then
   $T core --minutes-budget "$CORE_MIN" --out runs/core.pt 2> runs/core.log
 fi
 export_core runs/core.pt
+# --ik-frame local: rounds 1-6 trained r with local rotations, as shipped; a new module's default is global (round 7)
 for s in $BVH; do
   # shellcheck disable=SC2086
-  $T topology --core "$M/core.upew" --bvh ${DIRS[$s]} --train-minutes "$TOPO_MIN" --out "runs/$s.pt" \
+  $T topology --core "$M/core.upew" --ik-frame local --bvh ${DIRS[$s]} --train-minutes "$TOPO_MIN" --out "runs/$s.pt" \
      --json "runs/$s.train.json" 2> "runs/$s.log"
   $T export --core "$M/core_bf16.upew" --topology "runs/$s.pt" --out "$M/${s}_bf16.upew" --dtype bf16
   if [[ " $F32_MODULES " == *" $s "* ]]; then
@@ -58,7 +61,7 @@ for s in $BVH; do
   fi
 done
 for c in $CHARACTERS; do
-  $T topology --core "$M/core.upew" --character "$c" --train-minutes "$CHAR_MIN" --out "runs/$c.pt" \
+  $T topology --core "$M/core.upew" --ik-frame local --character "$c" --train-minutes "$CHAR_MIN" --out "runs/$c.pt" \
      --json "runs/$c.train.json" 2> "runs/$c.log"
   $T export --core "$M/core_bf16.upew" --topology "runs/$c.pt" --out "$M/${c}_bf16.upew" --dtype bf16
 done
@@ -116,7 +119,7 @@ for c in $CHARACTERS; do
 done
 for s in $DERIVED $DERIVED_DAZ; do
   # shellcheck disable=SC2086
-  $T topology --core "$M/core.upew" --bvh ${DIRS[${s%%_*}]} --derive "$s" --train-minutes "$DERIVED_MIN" \
+  $T topology --core "$M/core.upew" --ik-frame local --bvh ${DIRS[${s%%_*}]} --derive "$s" --train-minutes "$DERIVED_MIN" \
      --out "runs/$s.pt" --json "runs/$s.train.json" 2> "runs/$s.log"
 done
 for s in $DERIVED_V2; do  # 3.5 more minutes for the two daz targets above 1.5 cm
@@ -225,9 +228,37 @@ for s in $R6; do
   fi
 done
 fi  # round 6
-shipped() {  # the checkpoint each shipped module was exported from: the last pass of round 6, 5 or 4, else round 3's
+
+# Round 7: the Robot, the one module still short of the IK target, gets a new r whose rotations are in
+# the normalised frame (--ik-frame global; KVAL ik.frame, MODULE_CONTRACT.md section 3): a local
+# rotation carries every ancestor's error down the chain, and the Robot's chains are long (3.0 m tall,
+# 1.4 m palms). f and g stay its round-3 ones (from the shipped file); r starts anew with a pass where the
+# rotation term dominates (its twists right from the start), then passes at the usual weight. Passes are
+# lr:steps:weight as in round 6 (runs/<s>_r7_<k>.pt). R7="" FROM_ROUND=7 skips it.
+R7="${R7-Quaternius_Robot}"
+R7_PASSES="1e-3:4000:1000 1e-3:16000:10 3e-4:16000:10 1e-4:16000:10"
+if [ "$FROM_ROUND" -le 7 ]; then
+for s in $R7; do
+  init="$M/${s}_bf16.upew" k=0 frame="--ik-frame global"
+  for pass in $R7_PASSES; do
+    k=$((k + 1))
+    IFS=: read -r lr steps weight <<< "$pass"
+    out="runs/${s}_r7_$k"
+    # shellcheck disable=SC2046,SC2086
+    $T topology --core "$M/core.upew" $(data_args "$s") ${R5_FLAGS[$s]:-} $frame --init "$init" --parts ik \
+       --ik-input bones --lambda-worst 0.1 --rot-loss matrix --lambda-rot "$weight" --lr "$lr" --steps "$steps" \
+       --out "$out.pt" --json "$out.train.json" 2> "$out.log"
+    init="$out.pt" frame=""
+  done
+  $T export --core "$M/core_bf16.upew" --topology "$init" --out "$M/${s}_bf16.upew" --dtype bf16
+done
+fi  # round 7
+shipped() {  # the checkpoint each shipped module was exported from: the last pass of round 7, 6, 5 or 4, else round 3's
   local more="${R4_MORE[$1]:-}" passes
-  if [[ " $R6 " == *" $1 "* ]]; then
+  if [[ " $R7 " == *" $1 "* ]]; then
+    read -ra passes <<< "$R7_PASSES"
+    echo "runs/$1_r7_${#passes[@]}.pt"
+  elif [[ " $R6 " == *" $1 "* ]]; then
     read -ra passes <<< "${R6_PASSES[$1]:-$R6_DEFAULT}"
     echo "runs/$1_r6_${#passes[@]}.pt"
   elif [[ " $R5 " == *" $1 "* ]]; then
@@ -235,9 +266,10 @@ shipped() {  # the checkpoint each shipped module was exported from: the last pa
     echo "runs/$1_r5_${#passes[@]}.pt"
   elif [[ " $R4 " == *" $1 "* ]]; then echo "runs/$1_r4${more##* }.pt"; else echo "runs/$1_r3.pt"; fi
 }
-if [ "$FROM_ROUND" -ge 5 ]; then  # rounds 5-6 alone: re-measure round 6's modules (round 5's among them)
+if [ "$FROM_ROUND" -ge 5 ]; then  # rounds 5-7 alone: re-measure their modules (round 5's among round 6's)
   # shellcheck disable=SC2046
-  $T eval --core "$M/core.upew" --skip-ae --topology $(for s in $R6; do shipped "$s"; done) --json "$M/eval.json" --update
+  $T eval --core "$M/core.upew" --skip-ae --topology $(for s in $R6 $R7; do shipped "$s"; done | sort -u) \
+     --json "$M/eval.json" --update
   exit 0
 fi
 # shellcheck disable=SC2046

@@ -95,7 +95,8 @@ def test_tiny_topology_training_export_and_golden(fair, tmp_path):
         A = back.to_anchor(q)
         assert torch.allclose(A.reshape(4, -1), torch.from_numpy(g.tensors["golden.anchor"]), atol=1e-5)
         O = torch.from_numpy(g.tensors["golden.ik_offsets"]).view(1, Js, 3).expand(4, -1, -1)
-        fk = topology.fk_torch(matrix_from_6d_torch(back.ik6(torch.from_numpy(g.tensors["golden.g"]).view(4, Js, 3), O)),
+        assert back.ik_global and m.ik_global  # a new r's rotations are global, and the file says so
+        fk = topology.fk_torch(back.local_rotations(back.ik6(torch.from_numpy(g.tensors["golden.g"]).view(4, Js, 3), O)),
                                O, meta.parents)
     assert torch.allclose(fk.reshape(4, -1), torch.from_numpy(g.tensors["golden.fk"]), atol=1e-5)
 

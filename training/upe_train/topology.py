@@ -640,7 +640,8 @@ class TopoConfig:
     ik_width: int = 512
     ik_bones: bool = False  # r's first layer trained on bone vectors (TopologyModule.enable_bone_inputs)
     rot_loss: str = "6d"  # IK rotation term on the raw 6D output ("6d") or on the rotation matrices ("matrix")
-    ik_frame: str = ""  # r's outputs, "local" or "global" (TopologyModule.solve); a change starts r anew; "": keep
+    ik_frame: str = ""  # r's outputs, "local" or "global" (TopologyModule.solve); a change starts r anew;
+    # "": a new r's are global (round 7: better conditioned), an --init's stay as they are
     log_every: int = 50
 
 
@@ -658,7 +659,7 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
         model.set_stats(*topology_stats(data, gen), core.pose_mean.numpy(), core.pose_std.numpy())
         if cfg.ik_bones:
             model.enable_bone_inputs(data.arrays("train")[0], keep_function=False)
-        model.set_ik_global(cfg.ik_frame == "global")
+        model.set_ik_global(cfg.ik_frame != "local")
     elif cfg.ik_frame and (cfg.ik_frame == "global") != model.ik_global:
         # r's outputs change meaning: it starts anew (f and g are kept)
         for lin in model.ik.layers:
