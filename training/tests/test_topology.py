@@ -268,33 +268,6 @@ def test_rotation_term_on_the_matrices_gets_the_rotations_the_joints_leave_free(
     assert b["rot_err_deg"] < 0.5 * a["rot_err_deg"]
 
 
-def test_mirrored_rotations_give_the_mirrored_pose(fair):
-    """--mirror-aug: M R_partner M (M = diag(-1, 1, 1)) on a left-right symmetric skeleton is the
-    mirror image of the pose (x -> -x, sides swapped), in the canonical facing, and mirroring twice
-    gives the rotations back; a skeleton that is not symmetric is refused with the joint named."""
-    swap = topology.mirror_map(fair.names, fair.parents, fair.skel_offsets)
-    i = fair.names.index
-    assert swap[i("LeftUpLeg")] == i("RightUpLeg") and swap[i("RightHand")] == i("LeftHand")
-    assert swap[0] == 0 and all(swap[swap[j]] == j for j in range(fair.joints))
-    Q, A, R, O = (torch.from_numpy(x[:64]) for x in fair.arrays("train"))
-    Rm = topology.mirror_rotations(R, swap)
-    q = topology.fk_torch(Rm, O, fair.parents)
-    assert float((q - Q[:, swap] * torch.tensor([-1.0, 1.0, 1.0])).abs().max()) < 1e-5
-    hips = q[:, fair.lhip] - q[:, fair.rhip]
-    assert bool((hips[:, 0] > 0).all()) and float(hips[:, 2].abs().max()) < 1e-5
-    assert torch.allclose(topology.mirror_rotations(Rm, swap), R, atol=1e-6)
-    assert torch.allclose(Rm @ Rm.transpose(-1, -2), torch.eye(3).expand_as(Rm), atol=1e-5)
-    bent = fair.skel_offsets.copy()
-    bent[i("LeftForeArm")] = bent[i("LeftForeArm")][[1, 0, 2]]  # the left forearm turned 90 degrees
-    with pytest.raises(ValueError, match="LeftForeArm"):
-        topology.mirror_map(fair.names, fair.parents, bent)
-    with pytest.raises(ValueError, match="no side pairs"):
-        topology.mirror_map([f"j{k}" for k in range(fair.joints)], fair.parents, fair.skel_offsets)
-    cfg = topology.TopoConfig(steps=3, width=16, ik_width=32, batch=32, parts="ik", mirror_aug=1.0)
-    _, hist = topology.train_topology(fair, models.Core(width=16), cfg, progress=False)
-    assert hist["steps"] == 3 and np.isfinite(hist["loss"]).all()
-
-
 def test_rest_height_and_the_figures_on_a_170cm_body(fair):
     """eval's height-normalised IK figures: the rest height is the y extent of the rest pose
     (conventions.rest_positions, an independent FK), and scales with the offsets."""

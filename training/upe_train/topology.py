@@ -322,7 +322,7 @@ def load_dirs(dirs: Sequence[str], root: str = dataset.DATA_ROOT, minutes: Optio
 
 
 def local_from_global(G: torch.Tensor, parents: Sequence[int]) -> torch.Tensor:
-    """Local rotations [B, J, 3, 3] from rotations in the root's frame: R_0 = G_0, R_j = G_p^T G_j."""
+    """Local rotations [B, J, 3, 3] from rotations in the normalised frame: R_0 = G_0, R_j = G_p^T G_j."""
     p = [max(q, 0) for q in parents]
     R = G[:, p].transpose(-1, -2) @ G
     return torch.cat([G[:, :1], R[:, 1:]], 1)
@@ -513,41 +513,6 @@ def augment_rotations(R: torch.Tensor, gen: torch.Generator, is_end: torch.Tenso
     return _axis_angle_matrix(v) @ Rm
 
 
-def mirror_map(names: Sequence[str], parents: Sequence[int], offsets: np.ndarray, tol: float = 0.05) -> List[int]:
-    """Each joint's left-right partner (itself on the centre line), by name (LeftArm / RightArm,
-    lShldr / rShldr, Foot.L / Foot.R, ...). Mirrored rotations (``mirror_rotations``) make the
-    mirrored pose only if the rest offsets [Js, 3] (``parents`` first) are mirror images (x -> -x) of each other:
-    checked, within ``tol`` of the skeleton's size (a glTF character is rarely exactly symmetric;
-    the Robot's elbows are 8 cm off mirror images, on its 3.0 m rest height)."""
-    idx = {n: i for i, n in enumerate(names)}
-    swap = list(range(len(names)))
-    for i, n in enumerate(names):
-        try:
-            m = anchor._lr(n)
-        except ValueError:
-            continue
-        if m != n and m in idx:
-            swap[i], swap[idx[m]] = idx[m], i
-    o = np.asarray(offsets, np.float64).copy()
-    o[0] = 0.0  # the root's offset is its place in the world, not a bone
-    rest_y = conventions.rest_positions(list(parents), o)[:, 1]
-    size = rest_y.max() - rest_y.min()  # the rest height
-    gap = np.linalg.norm(o[swap] * [-1.0, 1.0, 1.0] - o, axis=1)
-    if swap == list(range(len(names))) or gap.max() > tol * size:
-        j = int(gap.argmax())
-        raise ValueError(f"skeleton is not left-right symmetric: no side pairs by name, or {names[j]}'s rest offset "
-                         f"is {gap[j]:.3f} from its mirrored partner's ({names[swap[j]]}), over {tol * size:.3f}")
-    return swap
-
-
-def mirror_rotations(R: torch.Tensor, swap: Sequence[int]) -> torch.Tensor:
-    """Local rotations [B, J, 3, 3] of the left-right mirrored pose (x -> -x, sides swapped):
-    M R_partner M with M = diag(-1, 1, 1); on a symmetric skeleton (``mirror_map``) its FK is the
-    mirror image, and a canonical facing stays canonical."""
-    M = torch.tensor([-1.0, 1.0, 1.0])
-    return R[:, list(swap)] * M[:, None] * M[None, :]
-
-
 def fk_global(R: torch.Tensor, off: torch.Tensor, parents: Sequence[int]):
     """fk_torch that also returns the world rotations [B, J, 3, 3]."""
     G = [R[:, 0]]
@@ -630,7 +595,6 @@ class TopoConfig:
     offset_aug: float = 1.0  # IK: bone-length augmentation amount (0: a glTF character's one fixed skeleton)
     offset_aug_deg: float = 0.0  # IK: bone directions varied too (augment_bone_lengths), for unseen subjects
     pose_aug: float = 0.5  # fraction of each IK batch with mixed / perturbed rotations (augment_rotations)
-    mirror_aug: float = 0.0  # fraction of each IK batch left-right mirrored (mirror_rotations; symmetric skeletons)
     fg_aug: float = 0.0  # fraction of each f/g batch replaced by augment_pairs (0: the shipped v1 modules)
     lambda_ae: float = 0.5
     ae_every: int = 4  # L_ae (a pass through the 2.8M-parameter core) on every n-th step only
@@ -681,7 +645,6 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
     Q, A, R, O = (torch.from_numpy(x) for x in data.arrays("train"))
     is_end = torch.tensor([n.endswith("_end") for n in data.names])
     amap = data.anchor_map() if cfg.fg_aug > 0 else None
-    swap = mirror_map(data.names, data.parents, data.skel_offsets) if cfg.mirror_aug > 0 else None
     hist = {"loss": [], "seconds": 0.0}
     t0 = time.time()
     steps, step, sched, bar = cfg.steps, 0, None, None
@@ -727,13 +690,10 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
                 o2 = o.clone()
             half = o.shape[0] // 2  # half the batch keeps the captured proportions
             o2[:half] = o[:half]
-            if swap is not None:
-                flip = torch.rand(rr.shape[0], generator=gen) < cfg.mirror_aug
-                rr = torch.where(flip[:, None, None, None], mirror_rotations(rr, swap), rr)
             if cfg.pose_aug > 0:
                 rr = augment_rotations(rr, gen, is_end, frac=cfg.pose_aug)
             q2 = fk_torch(rr, o2, data.parents)
-            if cfg.pose_aug > 0 or swap is not None:  # the mirrored hips of a near-symmetric skeleton: not quite +X
+            if cfg.pose_aug > 0:
                 rr, q2 = refacing(rr, q2, data.lhip, data.rhip)
             r6 = rr[..., :, :2].transpose(-1, -2).reshape(rr.shape[0], rr.shape[1], 6)
             p6, Rp, pos = model.solve(q2, o2)
