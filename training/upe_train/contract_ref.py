@@ -66,7 +66,9 @@ def run(core_path: str, module_path: str, world: np.ndarray) -> dict:
     r6 = net(m, "ik", np.concatenate([G, np.repeat(off.reshape(1, -1), N, 0)], 1))
     R = matrix_from_6d(r6.reshape(N, Js, 6))
     parents = list(m.skeleton["parents"])
-    if v.get("ik.frame", "local") == "global":  # rotations in the normalised frame: R_j = G_parent^T G_j
+    frame = v.get("ik.frame", "local")
+    assert frame in ("local", "global"), f"ik.frame = {frame!r}"
+    if frame == "global":  # rotations in the normalised frame: R_j = G_parent^T G_j
         Gr = R.copy()
         for j in range(1, Js):
             R[:, j] = Gr[:, parents[j]].transpose(0, 2, 1) @ Gr[:, j]

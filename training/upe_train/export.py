@@ -109,7 +109,10 @@ def load_topology_file(path: str):
     m = topology.TopologyModule(Js, list(sk["parents"]), f.tensors["f.0.weight"].shape[0],
                                 f.tensors["ik.0.weight"].shape[0])
     _load_mlps(f, {"f": m.f, "g": m.g, "ik": m.ik})
-    m.set_ik_global(v.get("ik.frame", "local") == "global")
+    frame = v.get("ik.frame", "local")
+    if frame not in ("local", "global"):
+        raise ValueError(f"{path}: ik.frame = {frame!r}, expected 'local' or 'global'")
+    m.set_ik_global(frame == "global")
     n = f.norms
     m.set_stats(n["f.input_mean"], n["f.input_std"], n["ik.input_mean"][Js * 3:], n["ik.input_std"][Js * 3:],
                 n["f.output_mean"], n["f.output_std"])
