@@ -70,6 +70,23 @@ def test_lambda_dis_trains_the_encoder_on_unseen_shapes():
     assert errs[1.0] < 0.75 * errs[0.0], errs  # measured here: 2.1 vs 4.0 cm
 
 
+def test_disentanglement_counts_scaled_down_and_balanced():
+    """The scaled-down protocol draws each pose once, at most per_cluster from a cluster; the
+    balanced one draws exactly per_cluster from every cluster, repeating poses in small ones."""
+    from upe_train import evaluate
+
+    P, O = _poses()
+    P, O = P[:200], O[:200]
+    core = models.Core(width=16)
+    core.set_stats(*train.core_stats(P, O, torch.Generator().manual_seed(0)))
+    a = evaluate.disentanglement(core, P, O, pose_clusters=16, per_cluster=32, shape_clusters=4)
+    b = evaluate.disentanglement(core, P, O, pose_clusters=16, per_cluster=32, shape_clusters=4, balanced=True)
+    pa, pb = a["disentanglement_protocol"], b["disentanglement_protocol"]
+    assert pa["pose_clusters"] == 200 // 32 and pa["poses"] == pa["distinct_poses"] <= 200
+    assert pb["pose_clusters"] == 16 and pb["poses"] == 16 * 32 and pb["distinct_poses"] < pb["poses"]
+    assert np.isfinite(a["disentanglement_cm"]) and np.isfinite(b["disentanglement_cm"])
+
+
 def test_eval_update_replaces_only_what_was_measured():
     from upe_train import evaluate
 

@@ -13,6 +13,12 @@ Scaled down honestly to the data: the test split has ~3k frames (not 128 x 64 =
 centroids of the subjects' offsets under the core's offset augmentation (global
 and per-bone scales, models.augment_offsets), each pose paired with 2 random
 (a, b) shape pairs. The JSON reports the counts actually used.
+
+``balanced``: the paper's counts instead, 128 clusters x 64 draws each, with replacement
+in clusters of fewer than 64 poses. Every cluster then weighs the same, as in the paper,
+but a rare pose is counted many times over (on the 3093-frame test split: 8192 draws of
+2576 distinct poses), so it leans on the rarest poses harder than the paper's 8192
+distinct ones would; eval reports it beside the scaled-down figure.
 """
 
 from __future__ import annotations
@@ -44,16 +50,20 @@ def kmeans(X: np.ndarray, k: int, seed: int = 0, iters: int = 30) -> np.ndarray:
 
 @torch.no_grad()
 def disentanglement(core: models.Core, poses: np.ndarray, offsets: np.ndarray, seed: int = 0,
-                    pose_clusters: int = 128, per_cluster: int = 64, shape_clusters: int = 32) -> dict:
+                    pose_clusters: int = 128, per_cluster: int = 64, shape_clusters: int = 32,
+                    balanced: bool = False) -> dict:
     core.eval()
     N = poses.shape[0]
-    k = int(max(1, min(pose_clusters, N // per_cluster)))
+    k = int(max(1, min(pose_clusters, N if balanced else N // per_cluster)))
     lab, _ = kmeans(poses.reshape(N, -1).astype(np.float64), k, seed)
     rng = np.random.default_rng(seed + 1)
     sel = []
     for j in range(k):
         idx = np.flatnonzero(lab == j)
-        sel.extend(rng.choice(idx, min(per_cluster, idx.size), replace=False).tolist())
+        if idx.size == 0:
+            continue
+        n = per_cluster if balanced else min(per_cluster, idx.size)
+        sel.extend(rng.choice(idx, n, replace=n > idx.size).tolist())
     sel = np.array(sorted(sel))
     gen = torch.Generator().manual_seed(seed)
     subj = np.unique(offsets.reshape(N, -1).round(6), axis=0)
@@ -75,9 +85,10 @@ def disentanglement(core: models.Core, poses: np.ndarray, offsets: np.ndarray, s
     e = torch.cat(errs)
     core.train()
     return {"disentanglement_cm": float(e.mean() * 100), "disentanglement_protocol": {
-        "pose_clusters": k, "poses": int(len(sel)), "shape_clusters": int(shapes.shape[0]),
-        "subjects": int(subj.shape[0]), "pairs_per_pose": 2,
-        "note": "scaled down to the test split (see upe_train/evaluate.py)"}}
+        "pose_clusters": k, "poses": int(len(sel)), "distinct_poses": int(np.unique(sel).size),
+        "shape_clusters": int(shapes.shape[0]), "subjects": int(subj.shape[0]), "pairs_per_pose": 2,
+        "note": ("the paper's counts, drawn with replacement in small clusters" if balanced else
+                 "scaled down to the test split") + " (see upe_train/evaluate.py)"}}
 
 
 def update_results(old: dict, new: dict) -> dict:
