@@ -549,6 +549,7 @@ def augment_pairs(q, a, rr, o, W, hands, gen, parents, is_end, lhip, rhip, r2=No
 
 
 def _facing(Q: torch.Tensor, lhip: int, rhip: int) -> torch.Tensor:
+    """R_y [B, 3, 3] that turns poses Q [B, J, 3] into the canonical facing (hips' axis along +X)."""
     a = Q[:, lhip] - Q[:, rhip]
     th = torch.atan2(-a[:, 2], a[:, 0])
     c, s = torch.cos(-th), torch.sin(-th)
@@ -560,11 +561,7 @@ def _facing(Q: torch.Tensor, lhip: int, rhip: int) -> torch.Tensor:
 def refacing(R: torch.Tensor, Q: torch.Tensor, lhip: int, rhip: int):
     """Rotates poses (root rotation R[:, 0] and joints Q) about +Y into the canonical
     facing (normalise.py): hips' axis along +X."""
-    a = Q[:, lhip] - Q[:, rhip]
-    th = torch.atan2(-a[:, 2], a[:, 0])
-    c, s = torch.cos(-th), torch.sin(-th)
-    Ry = torch.zeros(Q.shape[0], 3, 3)
-    Ry[:, 0, 0], Ry[:, 0, 2], Ry[:, 1, 1], Ry[:, 2, 0], Ry[:, 2, 2] = c, s, 1, -s, c
+    Ry = _facing(Q, lhip, rhip)
     R = R.clone()
     R[:, 0] = Ry @ R[:, 0]
     return R, torch.einsum("bij,bnj->bni", Ry, Q)
