@@ -232,7 +232,7 @@ fi  # round 6
 # Round 7: the Robot, the one module still short of the IK target, gets a new r whose rotations are in
 # the normalised frame (--ik-frame global; KVAL ik.frame, MODULE_CONTRACT.md section 3): a local
 # rotation carries every ancestor's error down the chain, and the Robot's chains are long (3.0 m tall,
-# 1.4 m palms). f and g stay its round-3 ones (from the shipped file); r starts anew with a pass where the
+# 1.4 m forearms). f and g stay its round-3 ones (from the shipped file); r starts anew with a pass where the
 # rotation term dominates (its twists right from the start), then passes at the usual weight. Passes are
 # lr:steps:weight as in round 6 (runs/<s>_r7_<k>.pt). R7="" FROM_ROUND=7 skips it.
 R7="${R7-Quaternius_Robot}"

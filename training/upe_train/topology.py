@@ -771,10 +771,11 @@ def eval_topology(model: TopologyModule, data: TopoData, core: Optional[models.C
                  "frames": int(err.shape[0])}
     # The same errors as on a body of 1.70 m (the paper's human figures; the Robot is 3.0 m tall, so the
     # same angular precision gives it 1.8x the centimetres): each frame scaled by 1.70 / its rest height.
-    to170 = HUMAN_HEIGHT_M / torch.cat(height)[:, None]
-    out["ik"]["height_m"] = float(torch.cat(height).mean())
-    out["ik"]["mpjpe_cm_170cm"] = float((err * to170).mean())
-    out["ik"]["acc5_170cm"] = float((worst * to170[:, 0] <= 5).float().mean())
+    h = torch.cat(height)
+    to170 = HUMAN_HEIGHT_M / h  # [N]
+    out["ik"]["height_m"] = float(h.mean())
+    out["ik"]["mpjpe_cm_170cm"] = float((err * to170[:, None]).mean())
+    out["ik"]["acc5_170cm"] = float((worst * to170 <= 5).float().mean())
     ang = torch.cat(rot)  # the joints leave twists free: the rotations are measured apart
     out["ik"]["rot_err_deg"] = float(ang.mean())
     out["ik"]["rot_over90"] = float((ang > 90).float().mean())
