@@ -1,21 +1,24 @@
 #!/bin/bash
 # Regenerates everything in models/ from ../shared/data on one CPU thread (issue 3).
 # Budgets (minutes of wall-clock training) can be overridden:
-#   CORE_MIN=25 TOPO_MIN=4 PRESET_MIN=1.5 CURVE_STEPS=2500 DERIVED_MIN=4 CHAR_MIN=4 V2_MIN=6 \
-#   DIS_STEPS="3e-4:8 2e-4:12 1e-4:8 1e-4:5" R3_MIN=5 R4_STEPS=10000 training/train_all.sh
+#   CORE_MIN=25 TOPO_MIN=4 PRESET_MIN=1.5 CURVE_STEPS=2500 CHAR_MIN=4 V2_MIN=6 \
+#   DIS_STEPS="3e-4:8 2e-4:12 1e-4:8 1e-4:5" R3_MIN=5 R4_STEPS=10000 R8_CORE=2e-4:22:3 R8_STEPS=3000 \
+#   DERIVED_STEPS=6000 training/train_all.sh
 # SKIP_CORE=1 reuses runs/core.pt; UPE_MODELS=DIR writes the models there instead of models/;
 # FROM_ROUND=3 starts at round 3 from the round-2 models already in DIR; FROM_ROUND=4 starts at round 4
 # from round 3's checkpoints in runs/; FROM_ROUND=5 runs rounds 5 to 7 from the round-4 models in DIR (fair's and
 # the Robot's round-4 files are in git: 56c591b:models/); FROM_ROUND=6 runs rounds 6 and 7 from the round-5 files
-# (in git at the commit before round 6), R6="..." a subset of its modules; FROM_ROUND=7 round 7 alone from
-# the round-6 files (in git at the commit before round 7).
+# (in git at the commit before round 6), R6="..." a subset of its modules; FROM_ROUND=7 rounds 7 and 8 from
+# the round-6 files (in git at the commit before round 7); FROM_ROUND=8 round 8 alone from the round-7 files
+# (in git at the commit before round 8). Every start ends with round 8 and the full eval.
 # Round 1: core; the six BVH modules; the glTF character modules (mocap transferred onto each
 # character). Round 2: the _v2 retrains of the weak modules (f/g pose augmentation).
 # Round 3: the core continues with the disentanglement term L_dis, every shipped module continues
-# against it (from its exported round-2 file); the derived-skeleton modules of the retarget
-# metric (runs/ only, not shipped); presets. Round 4: r alone of the modules whose IK missed the target.
+# against it (from its exported round-2 file). Round 4: r alone of the modules whose IK missed the target.
 # Round 5: r of the two still short, with bone-vector inputs. Round 6: r's rotations (flipped twists).
-# Round 7: the Robot's r anew, its rotations in the normalised frame.
+# Round 7: the Robot's r anew, its rotations in the normalised frame. Round 8: the core continues with
+# cluster-balanced L_dis; every module's f and g re-fit to it; the derived-skeleton modules of the retarget
+# metric (runs/ only, not shipped) and the presets against it.
 # Then eval (AE, IK, retarget) and the IK-vs-minutes curve.
 # Timings: models/README.md.
 set -euo pipefail
@@ -24,12 +27,12 @@ T="/usr/bin/python3 ./upe-train --seed 0 --threads 1"
 D="${UPE_DATA:-../../shared/data}"
 M="${UPE_MODELS:-../models}"
 CORE_MIN="${CORE_MIN:-25}"; TOPO_MIN="${TOPO_MIN:-4}"; PRESET_MIN="${PRESET_MIN:-1.5}"; CURVE_STEPS="${CURVE_STEPS:-2500}"
-DERIVED_MIN="${DERIVED_MIN:-4}"; CHAR_MIN="${CHAR_MIN:-4}"; V2_MIN="${V2_MIN:-6}"
+CHAR_MIN="${CHAR_MIN:-4}"; V2_MIN="${V2_MIN:-6}"
 DIS_STEPS="${DIS_STEPS:-3e-4:8 2e-4:12 1e-4:8 1e-4:5}"; R3_MIN="${R3_MIN:-5}"; FROM_ROUND="${FROM_ROUND:-1}"
 R4_STEPS="${R4_STEPS:-10000}"
 CHARACTERS="CesiumMan Quaternius_Robot Quaternius_Wizard Stamenov_girl RiggedFigure"
 DERIVED="m21_split m21_apose m21_remove"; DERIVED_DAZ="daz_split daz_apose daz_remove"
-SMALL="cmu_mb cmu_max fair"; V2="cmu_mb asf fair daz"; CHAR_V2="Quaternius_Robot Quaternius_Wizard"; DERIVED_V2="daz_split daz_apose"
+SMALL="cmu_mb cmu_max fair"; V2="cmu_mb asf fair daz"; CHAR_V2="Quaternius_Robot Quaternius_Wizard"
 F32_MODULES="${F32_MODULES:-}"   # f32 copies of these modules too (size budget: models/README.md)
 mkdir -p runs "$M"
 declare -A DIRS=(
@@ -89,12 +92,14 @@ for step in $DIS_STEPS; do  # lr:minutes, each continuing the previous
   prev="runs/core_dis$k.pt"
 done
 export_core "$prev"
+fg_aug() {  # the round-2 modules keep their f/g augmentation
+  if [[ " $V2 $CHAR_V2 " == *" $1 "* ]]; then echo 0.5; else echo 0; fi
+}
 topology_r3() {  # name, then the data arguments
-  local s=$1 aug=0
+  local s=$1
   shift
-  [[ " $V2 $CHAR_V2 " == *" $s "* ]] && aug=0.5  # the round-2 modules keep their f/g augmentation
   # shellcheck disable=SC2068
-  $T topology --core "$M/core.upew" $@ --init "$M/${s}_bf16.upew" --fg-aug "$aug" --lr 3e-4 --train-minutes "$R3_MIN" \
+  $T topology --core "$M/core.upew" $@ --init "$M/${s}_bf16.upew" --fg-aug "$(fg_aug "$s")" --lr 3e-4 --train-minutes "$R3_MIN" \
      --out "runs/${s}_r3.pt" --json "runs/${s}_r3.train.json" 2> "runs/${s}_r3.log"
   $T export --core "$M/core_bf16.upew" --topology "runs/${s}_r3.pt" --out "$M/${s}_bf16.upew" --dtype bf16
 }
@@ -116,23 +121,6 @@ $T export --core "$M/core_bf16.upew" --topology runs/daz_r3b.pt --out "$M/daz_bf
 $T export --core "$M/core.upew" --topology runs/m21_r3.pt --out "$M/m21.upew"  # the f32 golden module
 for c in $CHARACTERS; do
   topology_r3 "$c" --character "$c"
-done
-for s in $DERIVED $DERIVED_DAZ; do
-  # shellcheck disable=SC2086
-  $T topology --core "$M/core.upew" --ik-frame local --bvh ${DIRS[${s%%_*}]} --derive "$s" --train-minutes "$DERIVED_MIN" \
-     --out "runs/$s.pt" --json "runs/$s.train.json" 2> "runs/$s.log"
-done
-for s in $DERIVED_V2; do  # 3.5 more minutes for the two daz targets above 1.5 cm
-  # shellcheck disable=SC2086
-  $T topology --core "$M/core.upew" --bvh ${DIRS[daz]} --derive "$s" --init "runs/$s.pt" --train-minutes 3.5 \
-     --out "runs/${s}_v2.pt" --json "runs/${s}_v2.train.json" 2> "runs/${s}_v2.log"
-done
-# shellcheck disable=SC2086
-$T topology --core "$M/core.upew" --bvh ${DIRS[daz]} --derive daz_split --init runs/daz_split_v2.pt --lr 3e-4 \
-   --train-minutes 3.5 --out runs/daz_split_v3.pt --json runs/daz_split_v3.train.json 2> runs/daz_split_v3.log
-for p in body thumb_index five_fingers; do
-  $T preset --name "$p" --core "$M/core.upew" --train-minutes "$PRESET_MIN" --out "$M/preset_$p.upew" \
-     --dtypes bf16 --json "runs/preset_$p.json" 2> "runs/preset_$p.log"
 done
 fi  # round 3
 
@@ -253,30 +241,37 @@ for s in $R7; do
   $T export --core "$M/core_bf16.upew" --topology "$init" --out "$M/${s}_bf16.upew" --dtype bf16
 done
 fi  # round 7
-shipped() {  # the checkpoint each shipped module was exported from: the last pass of round 7, 6, 5 or 4, else round 3's
-  local more="${R4_MORE[$1]:-}" passes
-  if [[ " $R7 " == *" $1 "* ]]; then
-    read -ra passes <<< "$R7_PASSES"
-    echo "runs/$1_r7_${#passes[@]}.pt"
-  elif [[ " $R6 " == *" $1 "* ]]; then
-    read -ra passes <<< "${R6_PASSES[$1]:-$R6_DEFAULT}"
-    echo "runs/$1_r6_${#passes[@]}.pt"
-  elif [[ " $R5 " == *" $1 "* ]]; then
-    read -ra passes <<< "${R5_PASSES[$1]}"
-    echo "runs/$1_r5_${#passes[@]}.pt"
-  elif [[ " $R4 " == *" $1 "* ]]; then echo "runs/$1_r4${more##* }.pt"; else echo "runs/$1_r3.pt"; fi
-}
-if [ "$FROM_ROUND" -ge 5 ]; then  # rounds 5-7 alone: re-measure their modules (round 5's among round 6's)
+# Round 8: the disentanglement with the paper's counts (every pose cluster weighs the same, eval's
+# disentanglement_balanced_cm). The core continues with L_dis, half of each batch drawn cluster-uniformly
+# from 128 k-means pose clusters (--balance-clusters: the rare poses train as often as the protocol counts
+# them). Then every shipped module's f and g (and the AE loop) re-fit to the new core for R8_STEPS, r kept
+# as it is (--parts f,g: r never sees the core); the derived skeletons of the retarget metric and the presets
+# are trained against the final core here. R8_CORE is lr:minutes:lambda_dis.
+R8_CORE="${R8_CORE:-2e-4:22:3}"; R8_STEPS="${R8_STEPS:-3000}"; DERIVED_STEPS="${DERIVED_STEPS:-6000}"
+IFS=: read -r lr minutes dis <<< "$R8_CORE"
+$T core --init "$M/core.upew" --lambda-dis "$dis" --balance-clusters 128 --lr "$lr" --minutes-budget "$minutes" \
+   --out runs/core_r8.pt 2> runs/core_r8.log
+export_core runs/core_r8.pt
+for s in $BVH $CHARACTERS; do
   # shellcheck disable=SC2046
-  $T eval --core "$M/core.upew" --skip-ae --topology $(for s in $R6 $R7; do shipped "$s"; done | sort -u) \
-     --json "$M/eval.json" --update
-  exit 0
-fi
+  $T topology --core "$M/core.upew" $(data_args "$s") --init "$M/${s}_bf16.upew" --parts f,g --fg-aug "$(fg_aug "$s")" \
+     --lr 1e-4 --steps "$R8_STEPS" --out "runs/${s}_r8.pt" --json "runs/${s}_r8.train.json" 2> "runs/${s}_r8.log"
+  $T export --core "$M/core_bf16.upew" --topology "runs/${s}_r8.pt" --out "$M/${s}_bf16.upew" --dtype bf16
+done
+$T export --core "$M/core.upew" --topology runs/m21_r8.pt --out "$M/m21.upew"  # the f32 golden module
+for s in $DERIVED $DERIVED_DAZ; do  # from scratch, r in the normalised frame (a new module's default)
+  # shellcheck disable=SC2086
+  $T topology --core "$M/core.upew" --bvh ${DIRS[${s%%_*}]} --derive "$s" --steps "$DERIVED_STEPS" \
+     --out "runs/$s.pt" --json "runs/$s.train.json" 2> "runs/$s.log"
+done
+for p in body thumb_index five_fingers; do
+  $T preset --name "$p" --core "$M/core.upew" --train-minutes "$PRESET_MIN" --out "$M/preset_$p.upew" \
+     --dtypes bf16 --json "runs/preset_$p.json" 2> "runs/preset_$p.log"
+done
 # shellcheck disable=SC2046
-$T eval --core "$M/core.upew" --topology $(for s in $BVH $CHARACTERS; do shipped "$s"; done) \
-   --retarget runs/m21_r3.pt $(for s in $DERIVED; do echo "runs/$s.pt"; done) \
-   --retarget runs/daz_r4.pt $(for s in $DERIVED_DAZ; do echo "runs/$s.pt"; done) \
-   --retarget runs/daz_r4.pt runs/daz_split_v2.pt runs/daz_apose_v2.pt runs/daz_split_v3.pt --json "$M/eval.json"
+$T eval --core "$M/core.upew" --topology $(for s in $BVH $CHARACTERS; do echo "runs/${s}_r8.pt"; done) \
+   --retarget runs/m21_r8.pt $(for s in $DERIVED; do echo "runs/$s.pt"; done) \
+   --retarget runs/daz_r8.pt $(for s in $DERIVED_DAZ; do echo "runs/$s.pt"; done) --json "$M/eval.json"
 # shellcheck disable=SC2086
 $T curve --core "$M/core.upew" --bvh ${DIRS[daz]} --minutes 0.25 0.5 1 2 5 10 --steps "$CURVE_STEPS" \
    --png "$M/ik_minutes_curve.png" --json "$M/ik_minutes_curve.json" 2> runs/curve.log

@@ -97,3 +97,26 @@ def test_eval_update_replaces_only_what_was_measured():
     assert got == {"ae": {"reconstruction_cm": 0.7}, "topology": {"fair": {"ik": 0.8}, "daz": {"ik": 2}, "Robot": {"ik": 1.9}},
                    "retarget": {"a->b": 1.2}}
     assert old["topology"]["fair"] == {"ik": 1}  # the input is not modified
+
+
+def test_kmeans_nearest_matches_brute_force():
+    from upe_train import evaluate
+
+    rng = np.random.default_rng(0)
+    X, C = rng.normal(size=(5000, 12)), rng.normal(size=(7, 12))
+    brute = ((X[:, None] - C[None]) ** 2).sum(-1).argmin(1)
+    assert np.array_equal(evaluate.nearest(X, C, chunk=333), brute)
+
+
+def test_balanced_batches_draw_every_cluster_alike():
+    """--balance-clusters: half of each batch is uniform over poses, half uniform over k-means clusters;
+    a cluster of 10 poses beside one of 990 then fills about a quarter of all draws (1/2 * 1/2 + 1%)."""
+    rng = np.random.default_rng(0)
+    P = np.concatenate([rng.normal(0, 0.01, (990, 52, 3)), rng.normal(5, 0.01, (10, 52, 3))]).astype(np.float32)
+    draw = train.batch_sampler(P, 200, 2, torch.Generator().manual_seed(0), seed=0)
+    idx = torch.cat([draw() for _ in range(200)])
+    assert idx.shape == (40000,) and int(idx.min()) >= 0 and int(idx.max()) < 1000
+    rare = float((idx >= 990).double().mean())
+    assert 0.24 < rare < 0.28, rare
+    uniform = train.batch_sampler(P, 200, 0, torch.Generator().manual_seed(0), seed=0)
+    assert float((torch.cat([uniform() for _ in range(200)]) >= 990).double().mean()) < 0.02

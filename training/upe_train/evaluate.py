@@ -29,8 +29,15 @@ import torch
 from . import models
 
 
+def nearest(X: np.ndarray, C: np.ndarray, chunk: int = 4096) -> np.ndarray:
+    """Index of each row's nearest centre, |x - c|^2 = |x|^2 - 2 x.c + |c|^2 in chunks of rows
+    (memory O(chunk * k), not O(N * k * dim): the training set has ~60k poses)."""
+    cc = (C ** 2).sum(1)
+    return np.concatenate([(cc[None] - 2.0 * X[i:i + chunk] @ C.T).argmin(1) for i in range(0, X.shape[0], chunk)])
+
+
 def kmeans(X: np.ndarray, k: int, seed: int = 0, iters: int = 30) -> np.ndarray:
-    """Labels [N] by Lloyd's algorithm with k-means++ init (deterministic)."""
+    """(labels [N], centres [k, dim]) by Lloyd's algorithm with k-means++ init (deterministic)."""
     rng = np.random.default_rng(seed)
     N = X.shape[0]
     C = [X[rng.integers(N)]]
@@ -40,8 +47,7 @@ def kmeans(X: np.ndarray, k: int, seed: int = 0, iters: int = 30) -> np.ndarray:
         d = np.minimum(d, ((X - C[-1]) ** 2).sum(1))
     C = np.array(C)
     for _ in range(iters):
-        lab = ((X[:, None] - C[None]) ** 2).sum(-1).argmin(1) if N * k < 4e7 else \
-            np.concatenate([((X[i:i + 2048, None] - C[None]) ** 2).sum(-1).argmin(1) for i in range(0, N, 2048)])
+        lab = nearest(X, C)
         for j in range(k):
             if np.any(lab == j):
                 C[j] = X[lab == j].mean(0)

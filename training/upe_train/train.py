@@ -21,7 +21,7 @@ from typing import List, Optional
 import numpy as np
 import torch
 
-from . import models
+from . import evaluate, models
 
 
 @dataclass
@@ -39,6 +39,10 @@ class CoreConfig:
     seconds: float = 0.0  # > 0: wall-clock budget; cosine lr over elapsed time, stop at the budget
     checkpoint: str = ""  # saved every checkpoint_every steps and at the end
     checkpoint_every: int = 1000
+    # > 0: half of each batch is drawn cluster-uniformly from this many k-means pose clusters. The
+    # disentanglement protocol weighs every pose cluster the same, so rare poses (small clusters)
+    # count far more there than in uniform sampling; the other half keeps the common poses.
+    balance_clusters: int = 0
 
 
 @dataclass
@@ -84,6 +88,29 @@ def core_stats(poses: np.ndarray, offsets: np.ndarray, gen: torch.Generator):
     return P.mean(0), models.floor_std(P.std(0)), O.mean(0), models.floor_std(O.std(0))
 
 
+def batch_sampler(poses: np.ndarray, batch: int, clusters: int, gen: torch.Generator, seed: int):
+    """A function drawing one batch of indices: uniform, or (clusters > 0) half uniform and half
+    a uniformly chosen cluster, then a uniformly chosen pose in it."""
+    N = poses.shape[0]
+    B = min(batch, N)
+    if clusters <= 0:
+        return lambda: torch.randint(0, N, (B,), generator=gen)
+    lab, _ = evaluate.kmeans(poses.reshape(N, -1).astype(np.float64), min(clusters, N), seed)
+    members = [torch.from_numpy(np.flatnonzero(lab == j)) for j in np.unique(lab)]
+    sizes = torch.tensor([len(m) for m in members], dtype=torch.float64)
+    flat = torch.cat(members)
+    start = torch.cumsum(sizes, 0) - sizes
+    half = B // 2
+
+    def draw():
+        c = torch.randint(0, len(members), (half,), generator=gen)
+        within = (torch.rand(half, generator=gen, dtype=torch.float64) * sizes[c]).long()
+        rare = flat[(start[c] + within).long()]
+        return torch.cat([torch.randint(0, N, (B - half,), generator=gen), rare])
+
+    return draw
+
+
 def save_core(model: models.Core, path: str, extra: Optional[dict] = None):
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     torch.save({"state": model.state_dict(), "width": model.encoder.layers[0].out_features, **(extra or {})},
@@ -111,6 +138,7 @@ def train_core(poses: np.ndarray, offsets: np.ndarray, cfg: CoreConfig, progress
         from tqdm import tqdm
 
         bar = tqdm(total=steps, desc="core", dynamic_ncols=True)
+    draw = batch_sampler(poses, cfg.batch, cfg.balance_clusters, gen, cfg.seed)
     step = 0
     timed = cfg.seconds > 0
     if not timed:
@@ -122,7 +150,7 @@ def train_core(poses: np.ndarray, offsets: np.ndarray, cfg: CoreConfig, progress
             frac = min(1.0, (time.time() - t0) / cfg.seconds)
             for gr in opt.param_groups:
                 gr["lr"] = cfg.lr * (0.05 + 0.95 * 0.5 * (1 + np.cos(np.pi * frac)))
-        idx = torch.randint(0, P.shape[0], (min(cfg.batch, P.shape[0]),), generator=gen)
+        idx = draw()
         pose, off = P[idx].to(cfg.device), O[idx].to(cfg.device)
         l_rec, l_o, l_aug, l_dis = core_losses(model, pose, off, gen, cfg.lambda_dis > 0)
         loss = l_rec + cfg.lambda_o * l_o + cfg.lambda_aug * l_aug + cfg.lambda_dis * l_dis
