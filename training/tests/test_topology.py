@@ -296,3 +296,26 @@ def test_local_rotations_from_rotations_in_the_root_frame(fair):
     r6, Rl, pos = m.solve(Q, O)
     Gm = matrix_from_6d_torch(r6)  # what r said, in the root frame
     assert torch.allclose(topology.fk_global(Rl, O, fair.parents)[1], Gm, atol=1e-5)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device (--device cuda)")
+def test_cuda_training_follows_the_cpu_run(fair, tmp_path):
+    """--device cuda: the same seeded batches as on the CPU (drawn there), the networks on the GPU; the
+    losses follow the CPU run's and every trainer hands back CPU modules that save and load anywhere."""
+    from upe_train import presets
+
+    A = fair.arrays("train")[1][:512]
+    O = np.broadcast_to(fair.anchor_offsets, A.shape).astype(np.float32).copy()
+    losses = {}
+    for dev in ("cpu", "cuda"):
+        core, hc = train.train_core(A, O, train.CoreConfig(steps=20, batch=64, width=64, seed=3, lambda_dis=1.0,
+                                                           device=dev, balance_clusters=4), progress=False)
+        cfg = topology.TopoConfig(steps=20, width=32, ik_width=32, batch=64, seed=1, fg_aug=0.5, device=dev)
+        m, ht = topology.train_topology(fair, core, cfg, progress=False)
+        p, hp = presets.train_preset("body", A, O, core, steps=20, width=32, progress=False, device=dev)
+        assert all(t.device.type == "cpu" for net in (core, m, p) for t in net.state_dict().values())
+        train.save_core(core, str(tmp_path / f"core_{dev}.pt"))
+        losses[dev] = (hc.loss, ht["loss"], hp["loss"])
+    for cpu, gpu in zip(*losses.values()):
+        assert np.allclose(cpu, gpu, rtol=2e-3, atol=1e-7), (cpu, gpu)
+    assert torch.load(str(tmp_path / "core_cuda.pt"))["state"]["encoder.layers.0.weight"].device.type == "cpu"

@@ -32,14 +32,14 @@ def cap_minutes(data: topology.TopoData, minutes: float, fps: float = 30.0) -> t
 
 
 def run(data: topology.TopoData, core, minutes: Sequence[float], seconds: float, seed: int = 0,
-        steps: int = 0, ik_frame: str = "") -> List[dict]:
+        steps: int = 0, ik_frame: str = "", device: str = "cpu") -> List[dict]:
     """One point per data budget; ``steps`` > 0 gives every point the same step count
     (fair on a shared machine), else ``seconds`` of wall clock each; ``ik_frame`` as TopoConfig's."""
     out = []
     for m in minutes:
         d = cap_minutes(data, m)
         cfg = topology.TopoConfig(seconds=0 if steps else seconds, steps=steps or 1, parts="ik", seed=seed,
-                                  ik_frame=ik_frame)
+                                  ik_frame=ik_frame, device=device)
         model, hist = topology.train_topology(d, core, cfg)
         r = topology.eval_topology(model, d, None)
         out.append({"minutes": m, "train_frames": int(d.arrays("train")[0].shape[0]), "steps": hist["steps"],

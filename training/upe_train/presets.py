@@ -86,10 +86,12 @@ def _batch(P, O, idx, gen, preset, noise=0.01):
 
 def train_preset(name: str, poses: np.ndarray, offsets: np.ndarray, core: models.Core, seconds: float = 60,
                  steps: int = 0, seed: int = 0, batch: int = 256, lr: float = 1e-3, width: int = 512,
-                 progress: bool = True):
+                 progress: bool = True, device: str = "cpu"):
+    """The preset's f on ``device`` (batches drawn on the CPU and moved, as in train_topology); returns
+    (preset on the CPU, history)."""
     from .train import seed_everything
 
-    gen = seed_everything(seed)
+    gen = seed_everything(seed, device)
     m = Preset(name, width)
     P, O = torch.from_numpy(poses), torch.from_numpy(offsets)
     x, _ = _batch(P, O, torch.randint(0, len(P), (4096,), generator=gen), gen, m)
@@ -97,6 +99,8 @@ def train_preset(name: str, poses: np.ndarray, offsets: np.ndarray, core: models
     m.i_std.copy_(torch.from_numpy(models.floor_std(x.flatten(1).std(0).numpy())))
     m.a_mean.copy_(core.pose_mean)
     m.a_std.copy_(core.pose_std)
+    dev = torch.device(device)
+    m.to(dev)
     opt = torch.optim.Adam(m.f.parameters(), lr=lr)
     t0, step, hist = time.time(), 0, []
     bar = None
@@ -109,7 +113,7 @@ def train_preset(name: str, poses: np.ndarray, offsets: np.ndarray, core: models
         for gr in opt.param_groups:
             gr["lr"] = lr * (0.03 + 0.97 * 0.5 * (1 + np.cos(np.pi * min(frac, 1.0))))
         x, tgt = _batch(P, O, torch.randint(0, len(P), (batch,), generator=gen), gen, m)
-        loss = 1e4 * ((m(x) - tgt) ** 2).mean()
+        loss = 1e4 * ((m(x.to(dev)) - tgt.to(dev)) ** 2).mean()
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -121,7 +125,7 @@ def train_preset(name: str, poses: np.ndarray, offsets: np.ndarray, core: models
                 bar.set_postfix(loss=f"{hist[-1]:.3f}")
     if bar is not None:
         bar.close()
-    return m, {"loss": hist, "steps": step, "seconds": time.time() - t0}
+    return m.cpu(), {"loss": hist, "steps": step, "seconds": time.time() - t0}
 
 
 @torch.no_grad()

@@ -604,6 +604,10 @@ class TopoConfig:
     ik_frame: str = ""  # r's outputs, "local" or "global" (TopologyModule.solve); a change starts r anew;
     # "": a new r's are global (round 7: better conditioned), an --init's stay as they are
     log_every: int = 50
+    # "cuda" etc.: the networks and the losses run there; batches and their augmentation are drawn on the
+    # CPU (one seeded generator, so a run draws the same batches on any device) and moved; both the
+    # module and the core are back on the CPU when training returns.
+    device: str = "cpu"
 
 
 def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Optional[TopologyModule] = None,
@@ -611,7 +615,7 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
     """Returns (model, history dict). The core is frozen."""
     from .train import seed_everything
 
-    gen = seed_everything(cfg.seed)
+    gen = seed_everything(cfg.seed, cfg.device)
     core.eval()
     for p in core.parameters():
         p.requires_grad_(False)
@@ -630,6 +634,9 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
             model.enable_bone_inputs(data.arrays("train")[0], keep_function=False)
     elif cfg.ik_bones and not model.bone_inputs:
         model.enable_bone_inputs(data.arrays("train")[0])
+    dev = torch.device(cfg.device)
+    model.to(dev)
+    core.to(dev)
     parts = set(cfg.parts.split(","))
     params = []
     for n in ("f", "g", "ik"):
@@ -665,7 +672,7 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
             own = Q.shape[0] - data.extra_frames
             idx[: idx.shape[0] // 2] = torch.randint(0, own, (idx.shape[0] // 2,), generator=gen)
         q, a, rr, o = Q[idx], A[idx], R[idx], O[idx]
-        loss = torch.zeros(())
+        loss = torch.zeros((), device=dev)
         qf, af = q, a
         if amap is not None and ("f" in parts or "g" in parts):
             k = int(round(cfg.fg_aug * q.shape[0]))
@@ -673,6 +680,7 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
             q_aug, a_aug = augment_pairs(q[:k], a[:k], rr[:k], o[:k], Wt[wi[idx[:k]]], hands, gen, data.parents,
                                          is_end, data.lhip, data.rhip)
             qf, af = torch.cat([q_aug, q[k:]]), torch.cat([a_aug, a[k:]])
+        qf, af = qf.to(dev), af.to(dev)
         if "f" in parts:
             loss = loss + cfg.lambda_anchor * cm2 * ((model.to_anchor(qf) - af) ** 2).mean()
         if "g" in parts:
@@ -692,6 +700,7 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
             q2 = fk_torch(rr, o2, data.parents)
             if cfg.pose_aug > 0:
                 rr, q2 = refacing(rr, q2, data.lhip, data.rhip)
+            rr, q2, o2 = rr.to(dev), q2.to(dev), o2.to(dev)
             r6 = rr[..., :, :2].transpose(-1, -2).reshape(rr.shape[0], rr.shape[1], 6)
             p6, Rp, pos = model.solve(q2, o2)
             se = ((pos - q2) ** 2).sum(-1)  # [B, J] squared joint errors
@@ -715,6 +724,8 @@ def train_topology(data: TopoData, core: models.Core, cfg: TopoConfig, model: Op
         bar.close()
     hist["seconds"] = time.time() - t0
     hist["steps"] = step
+    model.cpu()
+    core.cpu()
     return model, hist
 
 
@@ -804,7 +815,7 @@ def save(model: TopologyModule, data: TopoData, path: str, core_id: int, extra: 
 
 def load(path: str):
     """(model, TopoData without clips, checkpoint dict)."""
-    ck = torch.load(path)
+    ck = torch.load(path, map_location="cpu")
     m = ck["meta"]
     data = TopoData(m["convention"], m["names"], m["parents"], m["skel_offsets"], m["anchor_offsets"], m["root"],
                     m["lhip"], m["rhip"], m["root_height"])

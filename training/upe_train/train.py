@@ -53,10 +53,18 @@ class History:
     steps: int = 0
 
 
-def seed_everything(seed: int) -> torch.Generator:
+def seed_everything(seed: int, device: str = "cpu") -> torch.Generator:
+    """Seeds torch and numpy, turns on deterministic algorithms; returns the CPU generator that
+    draws every batch and augmentation. On CUDA: cuBLAS is only deterministic with a fixed workspace
+    (CUBLAS_WORKSPACE_CONFIG, read when its first handle is made, hence set here before any CUDA work),
+    and an op with no deterministic CUDA kernel warns instead of stopping the run."""
+    on_cuda = torch.device(device).type == "cuda"
+    if on_cuda:
+        os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
+        torch.cuda.manual_seed_all(seed)
     torch.manual_seed(seed)
     np.random.seed(seed % 2**32)
-    torch.use_deterministic_algorithms(True)
+    torch.use_deterministic_algorithms(True, warn_only=on_cuda)
     g = torch.Generator()
     g.manual_seed(seed)
     return g
@@ -113,15 +121,17 @@ def batch_sampler(poses: np.ndarray, batch: int, clusters: int, gen: torch.Gener
 
 def save_core(model: models.Core, path: str, extra: Optional[dict] = None):
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    torch.save({"state": model.state_dict(), "width": model.encoder.layers[0].out_features, **(extra or {})},
+    state = {k: v.detach().cpu() for k, v in model.state_dict().items()}  # loads on any machine
+    torch.save({"state": state, "width": model.encoder.layers[0].out_features, **(extra or {})},
                path + ".tmp")
     os.replace(path + ".tmp", path)
 
 
 def train_core(poses: np.ndarray, offsets: np.ndarray, cfg: CoreConfig, progress: bool = True,
                model: Optional[models.Core] = None):
-    """Trains (or continues) a Core on poses/offsets [N, 52, 3]; returns (model, History)."""
-    gen = seed_everything(cfg.seed)
+    """Trains (or continues) a Core on poses/offsets [N, 52, 3] on ``cfg.device`` (batches drawn on the
+    CPU and moved); returns (model on the CPU, History)."""
+    gen = seed_everything(cfg.seed, cfg.device)
     if model is None:
         model = models.Core(width=cfg.width)
         model.set_stats(*core_stats(poses, offsets, gen))
@@ -174,12 +184,14 @@ def train_core(poses: np.ndarray, offsets: np.ndarray, cfg: CoreConfig, progress
         save_core(model, cfg.checkpoint, {"step": step})
     hist.seconds = time.time() - t0
     hist.steps = step
-    return model, hist
+    return model.cpu(), hist
 
 
 @torch.no_grad()
 def eval_core(model: models.Core, poses: np.ndarray, batch: int = 4096, device: str = "cpu") -> dict:
-    """Reconstruction MPJPE (cm) over all 52 joints (disentanglement: evaluate.py)."""
+    """Reconstruction MPJPE (cm) over all 52 joints (disentanglement: evaluate.py), computed on ``device``;
+    the model is back on the CPU afterwards."""
+    model.to(device)
     model.eval()
     errs = []
     for i in range(0, poses.shape[0], batch):
@@ -188,4 +200,5 @@ def eval_core(model: models.Core, poses: np.ndarray, batch: int = 4096, device: 
         errs.append((rec - p).norm(dim=-1).mean(-1).cpu().numpy())
     e = np.concatenate(errs) if errs else np.zeros(0)
     model.train()
+    model.cpu()
     return {"reconstruction_cm": float(e.mean() * 100) if e.size else float("nan"), "frames": int(e.size)}
