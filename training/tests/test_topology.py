@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from conftest import DATA
-from upe_train import anchor, dataset, export, models, topology, train
+from upe_train import anchor, export, models, topology, train
 from upe_train.rotations import matrix_from_6d_torch
 
 M21 = os.path.join(DATA, "cmu_mocap/m21_reduced_60fps")
@@ -84,7 +84,7 @@ def test_tiny_topology_training_export_and_golden(fair, tmp_path):
     assert wf.core_id == cid and wf.module_kind == "topology" and wf.skeleton["names"] == fair.names
     assert wf.values["topology.end_sites"] == "included" and len(export.upe_weights.mlp_layers(wf, "ik")) == 5
     world = fair.clips[0].world[10:14].astype(np.float64)
-    t = export.write_golden(cp, mp, world, gp)
+    export.write_golden(cp, mp, world, gp)
     g = export.upe_weights.read(gp)
     assert g.module_kind == "golden" and g.core_id == cid
     Js = fair.joints

@@ -16,7 +16,6 @@ BVH semantics used here:
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field
 from typing import List, Optional
 
@@ -75,7 +74,6 @@ def parse(text: str) -> RawBvh:
     i = 0
     names, parents, offsets, ends, channels = [], [], [], [], []
     stack: List[int] = []
-    pending_end = False
     if tokens[0].upper() != "HIERARCHY":
         raise ValueError("not a BVH file (no HIERARCHY)")
     i = 1

@@ -8,8 +8,6 @@ import copy
 import json
 from typing import List, Sequence
 
-import numpy as np
-
 from . import topology
 
 

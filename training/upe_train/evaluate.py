@@ -23,6 +23,8 @@ distinct ones would; eval reports it beside the scaled-down figure.
 
 from __future__ import annotations
 
+from typing import Tuple
+
 import numpy as np
 import torch
 
@@ -36,7 +38,7 @@ def nearest(X: np.ndarray, C: np.ndarray, chunk: int = 4096) -> np.ndarray:
     return np.concatenate([(cc[None] - 2.0 * X[i:i + chunk] @ C.T).argmin(1) for i in range(0, X.shape[0], chunk)])
 
 
-def kmeans(X: np.ndarray, k: int, seed: int = 0, iters: int = 30) -> np.ndarray:
+def kmeans(X: np.ndarray, k: int, seed: int = 0, iters: int = 30) -> Tuple[np.ndarray, np.ndarray]:
     """(labels [N], centres [k, dim]) by Lloyd's algorithm with k-means++ init (deterministic)."""
     rng = np.random.default_rng(seed)
     N = X.shape[0]

@@ -135,7 +135,6 @@ def write_golden(core_path: str, module_path: str, world: np.ndarray, out_path: 
     core.eval()
     mod, data, mf = load_topology_file(module_path)
     mod.eval()
-    Js = data.joints
     Q, track, start = normalise.normalise(world, data.root, data.lhip, data.rhip)
     off = np.array(data.skel_offsets, np.float32).copy()
     off[0] = 0

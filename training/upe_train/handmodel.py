@@ -24,7 +24,7 @@ Poses are sampled as keyframes (one class + N(0, 8 deg) noise per angle) every
 
 from __future__ import annotations
 
-from typing import Dict, Optional
+from typing import Dict
 
 import numpy as np
 

@@ -18,7 +18,7 @@ joint-major (x, y, z per joint).
 
 from __future__ import annotations
 
-from typing import Dict, List, Sequence
+from typing import Dict, Sequence
 
 import numpy as np
 import torch

@@ -52,7 +52,7 @@ import torch
 from torch import nn
 
 from . import anchor, bvh, conventions, dataset, mapping, models, normalise
-from .rotations import matrix_from_6d_torch, matrix_to_6d, yaw_rotation
+from .rotations import matrix_from_6d_torch, yaw_rotation
 
 MANIFEST = os.path.join(os.path.dirname(__file__), "..", "split_manifest.json")
 
