@@ -61,6 +61,20 @@ std::vector<std::string> golden_files() {
 
 std::string dir_of(const std::string& p) { return p.substr(0, p.find_last_of('/')); }
 
+// A file of the repository's models/ (the tests about particular shipped files).
+std::string shipped(const char* file) { return std::string(UPE_TEST_DATA_DIR) + "/../../models/" + file; }
+
+// The shipped bf16 core and two of its modules.
+struct ShippedModules {
+  upe::CoreModel core;
+  upe::TopologyModel a, b;
+  ShippedModules(const char* a_file, const char* b_file) {
+    REQUIRE(upe::CoreModel::load_file(shipped("core_bf16.upew").c_str(), core).is_ok());
+    REQUIRE(upe::TopologyModel::load_file(shipped(a_file).c_str(), core, a).is_ok());
+    REQUIRE(upe::TopologyModel::load_file(shipped(b_file).c_str(), core, b).is_ok());
+  }
+};
+
 struct Golden {
   std::vector<uint8_t> bytes;
   upe::WeightsFile file;
@@ -417,19 +431,18 @@ TEST_CASE("retarget: the f32 core and module loaded as bf16 run exactly the ship
   // models/core.upew + m21.upew (f32) re-encoded at load must equal
   // core_bf16.upew + m21_bf16.upew, which the exporter rounded in numpy: the
   // C++ and Python roundings agree bit for bit, so one f32 file can serve both.
-  const std::string dir = std::string(UPE_TEST_DATA_DIR) + "/../../models/";
   const upe::WeightLoadOptions as_bf16{true, upe::WeightStorage::bf16};
   upe::CoreModel core32, core16, core_conv;
-  REQUIRE(upe::CoreModel::load_file((dir + "core.upew").c_str(), core32).is_ok());
-  REQUIRE(upe::CoreModel::load_file((dir + "core_bf16.upew").c_str(), core16).is_ok());
-  REQUIRE(upe::CoreModel::load_file((dir + "core.upew").c_str(), core_conv, as_bf16).is_ok());
+  REQUIRE(upe::CoreModel::load_file(shipped("core.upew").c_str(), core32).is_ok());
+  REQUIRE(upe::CoreModel::load_file(shipped("core_bf16.upew").c_str(), core16).is_ok());
+  REQUIRE(upe::CoreModel::load_file(shipped("core.upew").c_str(), core_conv, as_bf16).is_ok());
   CHECK(core_conv.core_id() == core32.core_id());
   CHECK(core_conv.encoder().storage() == upe::WeightStorage::bf16);
   upe::TopologyModel m16, m_conv;
-  REQUIRE(upe::TopologyModel::load_file((dir + "m21_bf16.upew").c_str(), core16, m16).is_ok());
-  REQUIRE(upe::TopologyModel::load_file((dir + "m21.upew").c_str(), core_conv, m_conv, as_bf16).is_ok());
+  REQUIRE(upe::TopologyModel::load_file(shipped("m21_bf16.upew").c_str(), core16, m16).is_ok());
+  REQUIRE(upe::TopologyModel::load_file(shipped("m21.upew").c_str(), core_conv, m_conv, as_bf16).is_ok());
   Golden g;
-  REQUIRE(upe::read_file_bytes((dir + "m21_golden.upew").c_str(), g.bytes).is_ok());
+  REQUIRE(upe::read_file_bytes(shipped("m21_golden.upew").c_str(), g.bytes).is_ok());
   REQUIRE(upe::WeightsFile::parse(g.bytes, g.file).is_ok());
   const int N = std::atoi(std::string(g.file.value("golden.frames")).c_str());
   REQUIRE(N > 0);
@@ -442,29 +455,21 @@ TEST_CASE("retarget: the f32 core and module loaded as bf16 run exactly the ship
 }
 
 TEST_CASE("retarget: glTF character modules are marked bind-pose form, BVH modules are not") {
-  const std::string dir = std::string(UPE_TEST_DATA_DIR) + "/../../models/";
-  upe::CoreModel core;
-  REQUIRE(upe::CoreModel::load_file((dir + "core_bf16.upew").c_str(), core).is_ok());
-  upe::TopologyModel cesium, m21;
-  REQUIRE(upe::TopologyModel::load_file((dir + "CesiumMan_bf16.upew").c_str(), core, cesium).is_ok());
-  REQUIRE(upe::TopologyModel::load_file((dir + "m21_bf16.upew").c_str(), core, m21).is_ok());
+  const ShippedModules m("CesiumMan_bf16.upew", "m21_bf16.upew");
+  const upe::TopologyModel &cesium = m.a, &m21 = m.b;
   CHECK(cesium.gltf_bind_form());
   CHECK(cesium.convention() == "CesiumMan");
   CHECK_FALSE(m21.gltf_bind_form());
 }
 
 TEST_CASE("retarget: ik.frame: the Robot's r gives rotations in the normalised frame; a bad value is refused") {
-  const std::string dir = std::string(UPE_TEST_DATA_DIR) + "/../../models/";
-  upe::CoreModel core;
-  REQUIRE(upe::CoreModel::load_file((dir + "core_bf16.upew").c_str(), core).is_ok());
-  upe::TopologyModel robot, m21;
-  REQUIRE(upe::TopologyModel::load_file((dir + "Quaternius_Robot_bf16.upew").c_str(), core, robot).is_ok());
-  REQUIRE(upe::TopologyModel::load_file((dir + "m21_bf16.upew").c_str(), core, m21).is_ok());
+  const ShippedModules m("Quaternius_Robot_bf16.upew", "m21_bf16.upew");
+  const upe::TopologyModel &robot = m.a, &m21 = m.b;
   CHECK(robot.ik_frame_global());
   CHECK_FALSE(m21.ik_frame_global());
   // The same file with ik.frame = "glob4l" (checksum recomputed): refused, the key named.
   std::vector<uint8_t> b;
-  REQUIRE(upe::read_file_bytes((dir + "Quaternius_Robot_bf16.upew").c_str(), b).is_ok());
+  REQUIRE(upe::read_file_bytes(shipped("Quaternius_Robot_bf16.upew").c_str(), b).is_ok());
   const std::string text(b.begin(), b.end());
   const std::size_t key = text.find("ik.frame");
   REQUIRE(key != std::string::npos);
@@ -475,7 +480,7 @@ TEST_CASE("retarget: ik.frame: the Robot's r gives rotations in the normalised f
   upe::WeightsFile f;
   REQUIRE(upe::WeightsFile::parse(b, f).is_ok());
   upe::TopologyModel bad;
-  const upe::Status st = upe::TopologyModel::load(f, core, bad);
+  const upe::Status st = upe::TopologyModel::load(f, m.core, bad);
   CHECK(st.code() == upe::ErrorCode::bad_section);
   CHECK(std::string(st.message()).find("ik.frame = 'glob4l'") != std::string::npos);
 }
