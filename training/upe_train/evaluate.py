@@ -33,7 +33,7 @@ from . import models
 
 def nearest(X: np.ndarray, C: np.ndarray, chunk: int = 4096) -> np.ndarray:
     """Index of each row's nearest centre, |x - c|^2 = |x|^2 - 2 x.c + |c|^2 in chunks of rows
-    (memory O(chunk * k), not O(N * k * dim): the training set has ~60k poses)."""
+    (memory O(chunk * k), not O(N * k * dim): 14 GB for the 86k training poses and k = 128)."""
     cc = (C ** 2).sum(1)
     return np.concatenate([(cc[None] - 2.0 * X[i:i + chunk] @ C.T).argmin(1) for i in range(0, X.shape[0], chunk)])
 
