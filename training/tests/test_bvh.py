@@ -30,11 +30,15 @@ def test_fair_z_up_is_converted():
     assert np.all(p[:, sk.index("Head"), 1] > p[:, sk.index("Hips"), 1])
     rest, _ = bvh.fk(m, rest=True)
     assert rest[0, sk.index("LeftUpLeg"), 0] > 0 and rest[0, sk.index("LeftToeBase_end"), 2] > 0
-    assert abs(rest[0, :, 1].max() - rest[0, :, 1].min() - 1.7) < 1e-9
+    # normalised: the lower median of the sampled frames' heights is 1.7 m
+    samples = p[m.resolved.sample_frames]
+    h = np.sort(samples[..., 1].max(1) - samples[..., 1].min(1))
+    assert abs(h[(len(h) - 1) // 2] - 1.7) < 1e-9
 
 
 def test_tpose_detection_daz():
-    assert _load("cmu_mocap/daz_friendly_eunhoj/85_02.bvh", fps=None).dropped_frames == [0]
+    # flips: the root travels along up, so up must be given (docs/CONVENTIONS.md)
+    assert _load("cmu_mocap/daz_friendly_eunhoj/85_02.bvh", fps=None, up="+Y").dropped_frames == [0]
     assert _load("cmu_mocap/daz_friendly_acrnn/martial/04.bvh", fps=None).dropped_frames == [0]  # cgspeed Daz rest frame
     assert _load("cmu_mocap/daz_friendly_salsa_beemsoft/60_10_scaled.bvh", fps=None).dropped_frames == []
     assert _load("cmu_mocap/m21_reduced_60fps/kick.bvh", fps=None).dropped_frames == []

@@ -1,43 +1,61 @@
-"""Up axis, facing and unit inference on a rest skeleton: a line-by-line port of
-``upe::convention`` in include/upe/motion.hpp, so Python and C++ read every file
-into the same metres / Y-up / +Z-facing frame.
+"""Up axis, unit, axis change and facing of a motion file, inferred from its
+ANIMATION: the Python twin of ``upe::convention`` (include/upe/motion.hpp).
+The rule is written once, in docs/CONVENTIONS.md; both implementations follow it
+and training/tests/test_reader_parity.py checks that they agree on every file of
+tests/data and shared/data. Change both or neither.
 
-Rules (copied from motion.hpp; change both or neither):
-* Up: from the root follow single-child links to the first joint with >= 2
-  children (the pelvis). Its largest child subtree is the upper body; up is the
-  signed file axis closest to centroid(upper) - centroid(other pelvis subtrees).
-* Facing: mirror-named pairs (left/right anywhere, first letter l/r, or a
-  ``_l``/``.l``/``-l``/`` l`` suffix) give left = sum(left - right) projected on
-  the horizontal plane, snapped to an axis; forward = left x up. Without pairs,
-  the toes (the two lowest leaves) give forward; without either, +Z (Y-up files).
-* Units: height = rest extent along up (end sites included), pelvis = height of
-  the branching joint above the lowest point; the first of metres, cm, mm,
-  inches, CMU units (0.0254/0.45 m) with height in [1.25, 2.25] m and pelvis in
-  [0.65, 1.15] m wins; otherwise the skeleton is scaled to a 1.7 m height
-  ("normalised", this is what happens to the ~4 cm FAIR units).
-* The axis change M is a proper rotation (signed permutation, det +1): offsets
-  and translations become scale * M v, rotations M R M^T.
+Summary (the document has the details):
+* samples: frames 0, s, 2s, ... < F with s = (F + 63) // 64 (the rest pose when
+  F = 0), world joints by FK in file units and axes, End Sites included;
+* pelvis: the first joint with >= 2 children reached from the root through
+  single-child links; its largest child subtree is the upper body;
+* up: per sample, centroid(upper body) - centroid(other pelvis subtrees) snapped
+  to a signed axis; a vote over the samples (>= 60% needed, and the root must not
+  travel along up by more than 0.75 x the height);
+* height / unit: lower medians over the samples of the extent along up and of
+  the pelvis above the lowest joint; the first plausible unit of metres, cm, mm,
+  inches, CMU units, otherwise normalised to 1.7 m;
+* axis change: the smallest rotation taking up to +Y (the file's horizontal axes
+  kept), or the one taking a given forward axis to +Z;
+* facing: from mirror-named joints (or the toes) at sample 0, reported only.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import List, Optional, Sequence
 
 import numpy as np
 
 AXES = {"+X": (1, 0, 0), "-X": (-1, 0, 0), "+Y": (0, 1, 0), "-Y": (0, -1, 0), "+Z": (0, 0, 1), "-Z": (0, 0, -1)}
+AXIS_ORDER = ["+X", "-X", "+Y", "-Y", "+Z", "-Z"]  # the vote's tie order
 UNITS = [(1.0, "metres"), (0.01, "centimetres"), (0.001, "millimetres"), (0.0254, "inches"), (0.0254 / 0.45, "cmu_units")]
+MAX_SAMPLES = 64
+UP_MIN_SHARE = 0.6  # the winning up axis needs this share of the votes
+ROOT_TRAVEL_MAX = 0.75  # root range along up, as a fraction of the height
+NORMALISED_HEIGHT = 1.7  # metres, when no unit fits
+
+# The file axis that becomes +Z under the minimal rotation taking up to +Y.
+DEFAULT_FORWARD = {"+Y": "+Z", "-Y": "+Z", "+X": "+Z", "-X": "+Z", "+Z": "-Y", "-Z": "+Y"}
+
+
+class ConventionError(ValueError):
+    """A value of the convention could not be inferred; the message says which
+    and asks for it to be given."""
 
 
 @dataclass
 class Resolved:
     scale: float  # metres per file unit
     unit_name: str
-    source_up: str
-    source_forward: str
-    m: np.ndarray  # 3x3, target = m @ source
-    source_height: float  # file units
+    source_up: str  # the file axis that became +Y
+    source_forward: str  # the file axis that became +Z
+    m: np.ndarray  # 3x3, target = m @ source (a proper rotation)
+    source_height: float  # file units: lower median over the samples of the extent along up
+    facing: str = "unknown"  # where the character looks at sample 0, a file axis (reported only)
+    pelvis: int = -1
+    sample_frames: List[int] = field(default_factory=list)
+    up_votes: dict = field(default_factory=dict)  # axis -> votes (empty when up was given)
 
 
 def axis_vector(a: str) -> np.ndarray:
@@ -45,7 +63,7 @@ def axis_vector(a: str) -> np.ndarray:
 
 
 def snap_to_axis(v: np.ndarray) -> Optional[str]:
-    """Closest signed axis (ties x, then y, then z); None for ~0."""
+    """Closest signed axis (ties x, then y, then z); None when |v|_1 <= 1e-12."""
     ax, ay, az = np.abs(v)
     if not ax + ay + az > 1e-12:
         return None
@@ -54,6 +72,33 @@ def snap_to_axis(v: np.ndarray) -> Optional[str]:
     if ay >= az:
         return "+Y" if v[1] > 0 else "-Y"
     return "+Z" if v[2] > 0 else "-Z"
+
+
+def sample_frames(frame_count: int) -> List[int]:
+    """Frames 0, s, 2s, ... < F with s = (F + 63) // 64 (at most 64); [] for F = 0
+    (the caller then samples the rest pose)."""
+    if frame_count <= 0:
+        return []
+    step = (frame_count + MAX_SAMPLES - 1) // MAX_SAMPLES
+    return list(range(0, frame_count, step))
+
+
+def fk_world(parents: Sequence[int], rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:
+    """Raw FK: world positions [S, J, 3] from local rotations [S, J, 3, 3] and local
+    translations [S, J, 3] (any units and axes; parents before children)."""
+    rotations = np.asarray(rotations, np.float64)
+    translations = np.asarray(translations, np.float64)
+    S, J = translations.shape[:2]
+    gpos = np.zeros((S, J, 3))
+    grot = np.zeros((S, J, 3, 3))
+    for j, p in enumerate(parents):
+        if p < 0:
+            gpos[:, j] = translations[:, j]
+            grot[:, j] = rotations[:, j]
+        else:
+            gpos[:, j] = gpos[:, p] + np.einsum("sab,sb->sa", grot[:, p], translations[:, j])
+            grot[:, j] = grot[:, p] @ rotations[:, j]
+    return gpos
 
 
 def rest_positions(parents: Sequence[int], offsets: np.ndarray) -> np.ndarray:
@@ -65,6 +110,8 @@ def rest_positions(parents: Sequence[int], offsets: np.ndarray) -> np.ndarray:
 
 def find_pelvis(parents: Sequence[int]) -> int:
     n = len(parents)
+    if n == 0:
+        return -1
     children = [[] for _ in range(n)]
     for j, p in enumerate(parents):
         if p >= 0:
@@ -78,12 +125,12 @@ def find_pelvis(parents: Sequence[int]) -> int:
         j = children[j][0]
 
 
-def infer_up(parents: Sequence[int], pos: np.ndarray) -> str:
-    pelvis = find_pelvis(parents)
-    if pelvis < 0:
-        return "+Y"
+def body_parts(parents: Sequence[int], pelvis: int):
+    """(upper, other) joint index lists: the pelvis child subtree with the most
+    joints (the first such on a tie) and the rest of the pelvis subtrees. Relies on
+    the depth-first order (parents before children)."""
     n = len(parents)
-    top = [-1] * n
+    top = [-1] * n  # the pelvis child whose subtree holds j
     size = [0] * n
     for j in range(pelvis + 1, n):
         p = parents[j]
@@ -99,10 +146,29 @@ def infer_up(parents: Sequence[int], pos: np.ndarray) -> str:
             upper = j
     up_idx = [j for j in range(n) if top[j] >= 0 and top[j] == upper]
     other = [j for j in range(n) if top[j] >= 0 and top[j] != upper]
+    return up_idx, other
+
+
+def vote_up(parents: Sequence[int], samples: np.ndarray):
+    """(winner or None, votes {axis: n}, pelvis): the up vote over the samples."""
+    pelvis = find_pelvis(parents)
+    if pelvis < 0:
+        return None, {}, pelvis
+    up_idx, other = body_parts(parents, pelvis)
+    votes = {a: 0 for a in AXIS_ORDER}
     if not up_idx or not other:
-        return "+Y"
-    a = snap_to_axis(pos[up_idx].mean(0) - pos[other].mean(0))
-    return a or "+Y"
+        return None, votes, pelvis
+    # Sums divided by counts, as the C++ loop does (not np.mean's pairwise sums).
+    v = samples[:, up_idx].sum(1) / len(up_idx) - samples[:, other].sum(1) / len(other)
+    for s in range(v.shape[0]):
+        a = snap_to_axis(v[s])
+        if a is not None:
+            votes[a] += 1
+    best = None
+    for a in AXIS_ORDER:
+        if votes[a] > 0 and (best is None or votes[a] > votes[best]):
+            best = a
+    return best, votes, pelvis
 
 
 def mirror_candidates(name: str):
@@ -135,6 +201,8 @@ def _horizontal(v, up):
 
 
 def left_from_names(names: List[str], pos: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Horizontal part of sum(left - right) over mirror-named pairs (first rule
+    whose mirror name exists)."""
     index = {}
     for i, nm in enumerate(names):
         index.setdefault(nm, i)
@@ -150,6 +218,8 @@ def left_from_names(names: List[str], pos: np.ndarray, up: np.ndarray) -> np.nda
 
 
 def forward_from_toes(parents, pos, up, height) -> np.ndarray:
+    """Sum over the two lowest leaves of the horizontal vector from the closest
+    ancestor at least 2% of the height away horizontally."""
     n = len(parents)
     nchild = np.zeros(n, int)
     for p in parents:
@@ -178,13 +248,32 @@ def forward_from_toes(parents, pos, up, height) -> np.ndarray:
     return fwd
 
 
+def infer_facing(names, parents, pos: np.ndarray, up: str, height: float) -> str:
+    """The file axis the character looks along in the pose ``pos`` [J, 3], or
+    "unknown"."""
+    u = axis_vector(up)
+    left = left_from_names(list(names), pos, u)
+    if height > 0 and np.linalg.norm(left) > 1e-3 * height:
+        f = snap_to_axis(np.cross(axis_vector(snap_to_axis(left)), u))
+        return f or "unknown"
+    f = forward_from_toes(parents, pos, u, height)
+    if not np.linalg.norm(f) > 1e-9:
+        return "unknown"
+    a = snap_to_axis(f)
+    if a is None or abs(axis_vector(a) @ u) > 0.5:
+        return "unknown"
+    return a
+
+
 def frame_change(up: str, forward: str) -> np.ndarray:
+    """The rotation taking the file's (up x forward, up, forward) to (+X, +Y, +Z)."""
     u, f = axis_vector(up), axis_vector(forward)
     l = np.cross(u, f)
     return np.stack([l, u, f], 0)  # rows: m @ l = +X, m @ u = +Y, m @ f = +Z
 
 
 def infer_unit(height: float, pelvis_height: float):
+    """(metres per unit, name); ``pelvis_height`` < 0 means unknown."""
     if not (height > 1e-9 and np.isfinite(height)):
         return 1.0, "metres (degenerate skeleton)"
     for mpu, name in UNITS:
@@ -194,40 +283,83 @@ def infer_unit(height: float, pelvis_height: float):
         if pelvis_height >= 0 and (p < 0.65 or p > 1.15):
             continue
         return mpu, name
-    return 1.7 / height, "normalised"
+    return NORMALISED_HEIGHT / height, "normalised"
 
 
-def resolve(names, parents, offsets, explicit_scale: float = 0.0, file_scale: float = 0.0,
-            file_unit_name: str = "file", up: Optional[str] = None, forward: Optional[str] = None) -> Resolved:
-    """Works out (or takes) up, forward and scale for a rest skeleton in file units."""
-    offsets = np.asarray(offsets, dtype=np.float64)
-    pos = rest_positions(parents, offsets)
+def lower_median(values) -> float:
+    """The element at index (n - 1) // 2 of the sorted values."""
+    v = np.sort(np.asarray(values, np.float64))
+    return float(v[(len(v) - 1) // 2])
+
+
+def _pct(n: int, total: int) -> str:
+    return f"{100 * n // total}%"  # rounded down, as the C++ message
+
+
+def resolve(names, parents, samples, explicit_scale: float = 0.0, file_scale: float = 0.0,
+            file_unit_name: str = "file", up: Optional[str] = None, forward: Optional[str] = None,
+            frames: Optional[List[int]] = None) -> Resolved:
+    """Works out (or takes) up, scale, the axis change and the facing of a clip
+    from ``samples`` [S, J, 3]: world joints of its sampled frames in file units
+    and axes (``frames``: their frame indices, for messages and the report).
+    Raises ConventionError naming what could not be inferred."""
+    samples = np.asarray(samples, dtype=np.float64)
+    if samples.ndim == 2:
+        samples = samples[None]
+    parents = list(parents)
+    if samples.shape[0] < 1 or samples.shape[1] != len(parents):
+        raise ValueError(f"samples of shape {samples.shape} for {len(parents)} joints")
+    frames = list(range(samples.shape[0])) if frames is None else list(frames)
+    bad = ~np.isfinite(samples).all(axis=(1, 2))
+    if bad.any():
+        raise ConventionError(f"frame {frames[int(np.argmax(bad))]}: a joint position is not finite")
+    if up is not None and up not in AXES:
+        raise ValueError(f"unknown up axis {up!r}")
+    if forward is not None and forward not in AXES:
+        raise ValueError(f"unknown forward axis {forward!r}")
+    if explicit_scale < 0 or not np.isfinite(explicit_scale):
+        raise ValueError(f"scale must be > 0 (or 0 to infer), got {explicit_scale}")
+    pelvis = find_pelvis(parents)
+    votes: dict = {}
     if up is None:
-        up = infer_up(parents, pos)
+        up, votes, _ = vote_up(parents, samples)
+        if pelvis < 0:
+            raise ConventionError("up axis cannot be inferred: no pelvis (no joint with two or more children "
+                                  "below the root: a single chain or a single joint is not a human); give the up axis")
+        total = sum(votes.values())
+        if up is None or total == 0:
+            raise ConventionError("up axis cannot be inferred: all joints are at one point in every sampled frame; "
+                                  "give the up axis")
+        if 10 * votes[up] < round(10 * UP_MIN_SHARE) * total:  # in integers: no rounding at exactly 60%
+            ranked = sorted((a for a in AXIS_ORDER if votes[a] > 0), key=lambda a: -votes[a])  # stable: tie order kept
+            second = ranked[1]
+            raise ConventionError(
+                f"up axis ambiguous: {up} in {_pct(votes[up], total)} and {second} in {_pct(votes[second], total)} "
+                f"of {total} sampled frames (the figure is not upright in most frames); give the up axis")
     u = axis_vector(up)
-    h = pos @ u
-    lowest, height = h.min(), h.max() - h.min()
+    h = samples @ u  # [S, J]
+    height = lower_median(h.max(1) - h.min(1))
+    if votes:
+        travel = float(h[:, 0].max() - h[:, 0].min())
+        if travel > ROOT_TRAVEL_MAX * height:
+            raise ConventionError(
+                f"up axis cannot be inferred: the root moves {travel:.6g} along {up} over the sampled frames, more "
+                f"than {ROOT_TRAVEL_MAX} x the height {height:.6g} (the figure travels along up: crawling or "
+                f"lying?); give the up axis")
     if forward is None:
-        left = left_from_names(list(names), pos, u)
-        if np.linalg.norm(left) > 1e-3 * height:
-            forward = snap_to_axis(np.cross(axis_vector(snap_to_axis(left)), u))
-        else:
-            f = forward_from_toes(parents, pos, u, height)
-            forward = snap_to_axis(f) if np.linalg.norm(f) > 1e-9 else None
-            if forward is not None and abs(axis_vector(forward) @ u) > 0.5:
-                forward = None
-        if forward is None:
-            z, y = np.array([0.0, 0, 1]), np.array([0.0, 1, 0])
-            forward = snap_to_axis((-y if u[2] > 0 else y) if abs(u @ z) > 0.5 else z)
+        forward = DEFAULT_FORWARD[up]
     if abs(axis_vector(forward) @ u) > 0.5:
-        raise ValueError(f"up {up} and forward {forward} are not perpendicular")
+        raise ConventionError(f"up axis {up} and forward axis {forward} are not perpendicular")
     m = frame_change(up, forward)
     if explicit_scale > 0:
-        scale, unit = explicit_scale, "explicit"
+        scale, unit = float(explicit_scale), "explicit"
     elif file_scale > 0:
-        scale, unit = file_scale, file_unit_name
+        scale, unit = float(file_scale), file_unit_name
     else:
-        pelvis = find_pelvis(parents)
-        ph = pos[pelvis] @ u - lowest if pelvis >= 0 else -1.0
+        if not (height > 1e-9 and np.isfinite(height)):
+            raise ConventionError(f"unit cannot be inferred: the figure's height along {up} is {height:.6g} "
+                                  f"(degenerate); give the scale")
+        ph = lower_median(h[:, pelvis] - h.min(1)) if pelvis >= 0 else -1.0
         scale, unit = infer_unit(height, ph)
-    return Resolved(scale, unit, up, forward, m, height)
+    facing = infer_facing(names, parents, samples[0], up, height)
+    return Resolved(scale, unit, up, forward, m, height, facing, pelvis, frames, votes)
