@@ -305,3 +305,9 @@ def test_suite_and_cli(tmp_path):
     r = subprocess.run(cmd[:3] + [str(again)] + cmd[4:], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0
     assert (again / "m21_walk" / "turned.bvh").read_text() == (tmp_path / "m21_walk" / "turned.bvh").read_text()
+
+
+def test_output_folder_names():
+    assert V.unique_stems(["d/indian/04.bvh", "d/martial/03.bvh", "d/max_friendly/131_01.bvh", "x/walk.bvh",
+                           "y/walk.bvh", "m/female-walk.bvh"]) == [
+        "indian_04", "martial_03", "max_friendly_131_01", "x_walk", "y_walk", "female-walk"]

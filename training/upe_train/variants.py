@@ -38,7 +38,7 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from . import bvh as _bvh
-from .rotations import axis_rotation, euler_to_matrix
+from .rotations import euler_to_matrix
 
 AXES = "XYZ"
 ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
@@ -919,13 +919,17 @@ def roles_document() -> Dict:
 
 
 def unique_stems(paths: Sequence[str]) -> List[str]:
+    """Output folder names: the file stem, prefixed with its folder when the stem is only digits (``04`` ->
+    ``indian_04``, ``131_01`` -> ``max_friendly_131_01``) or when two files share it."""
     stems = [os.path.splitext(os.path.basename(p))[0] for p in paths]
     out = []
     for p, s in zip(paths, stems):
-        if stems.count(s) > 1:
-            parts = os.path.normpath(p).split(os.sep)
-            s = "_".join(parts[-3:-1] + [s]) if len(parts) >= 3 else s
+        if stems.count(s) > 1 or s.replace("_", "").replace("-", "").isdigit():
+            parent = os.path.basename(os.path.dirname(os.path.abspath(p)))
+            s = f"{parent}_{s}" if parent else s
         out.append(s)
+    if len(set(out)) < len(out):  # still ambiguous: number them
+        out = [f"{k:02d}_{s}" for k, s in enumerate(out)]
     return out
 
 
