@@ -37,8 +37,7 @@ def test_fair_z_up_is_converted():
 
 
 def test_tpose_detection_daz():
-    # flips: the root travels along up, so up must be given (docs/CONVENTIONS.md)
-    assert _load("cmu_mocap/daz_friendly_eunhoj/85_02.bvh", fps=None, up="+Y").dropped_frames == [0]
+    assert _load("cmu_mocap/daz_friendly_eunhoj/85_02.bvh", fps=None).dropped_frames == [0]
     assert _load("cmu_mocap/daz_friendly_acrnn/martial/04.bvh", fps=None).dropped_frames == [0]  # cgspeed Daz rest frame
     assert _load("cmu_mocap/daz_friendly_salsa_beemsoft/60_10_scaled.bvh", fps=None).dropped_frames == []
     assert _load("cmu_mocap/m21_reduced_60fps/kick.bvh", fps=None).dropped_frames == []

@@ -8,8 +8,13 @@ the layout and rotation rules of include/upe/io/asf_amc.hpp (docstring there):
   M likewise from the AMC dofs, local rotation L = C M C^-1; the root uses
   `orientation` with the root `axis` order and its RX/RY/RZ; TX/TY/TZ = absolute
   root translation (missing ones from `position`).
-* lengths: inches / `:units length` (CMU 0.45); angles deg|rad (AMC :RADIANS /
-  :DEGREES override); AMC has no rate: 120 Hz (CMU) unless given.
+* lengths: inches / `:units length` (CMU 0.45; the file states its unit, so the
+  unit is not inferred); angles deg|rad (AMC :RADIANS / :DEGREES override); AMC
+  has no rate: 120 Hz (CMU) unless given.
+* up, the axis change and facing: conventions.resolve on the sampled AMC frames
+  (the rest pose for an AMC without frames), as for BVH (docs/CONVENTIONS.md).
+* comment lines start with '#' or '//'; tx/ty/tz/l dofs on bones are refused
+  (as in C++).
 """
 
 from __future__ import annotations
@@ -32,7 +37,12 @@ def _rot(order: str, angles_rad) -> np.ndarray:
 
 
 def _lines(text: str) -> List[str]:
-    return [l.strip() for l in text.splitlines() if l.strip() and not l.strip().startswith("#")]
+    out = []
+    for l in text.split("\n"):  # a lone '\r' is blank, not a line break (as in C++)
+        t = l.strip()
+        if t and not t.startswith("#") and not t.startswith("//"):
+            out.append(t)
+    return out
 
 
 def parse_asf(text: str) -> Dict:
@@ -84,6 +94,9 @@ def parse_asf(text: str) -> Dict:
                     cur["order"] = t[4].upper()
                 elif k == "dof":
                     cur["dofs"] = [x.lower() for x in t[1:]]
+                    bad = [d for d in cur["dofs"] if d not in ("rx", "ry", "rz")]
+                    if bad:
+                        raise ValueError(f"ASF: bone '{cur['name']}' has the unsupported dof '{bad[0]}'")
         elif sec == "hierarchy":
             if k not in ("begin", "end"):
                 hier.append(t)
@@ -142,19 +155,21 @@ def parse_amc(text: str, asf: Dict):
     return frames, angle
 
 
-def load(asf_path: str, amc_path: str, fps: Optional[float] = bvh.TARGET_FPS, source_fps: float = 120.0,
-         scale: float = 0.0) -> bvh.Motion:
-    with open(asf_path, encoding="utf-8", errors="replace") as fh:
-        asf = parse_asf(fh.read())
-    with open(amc_path, encoding="utf-8", errors="replace") as fh:
-        frames, angle = parse_amc(fh.read(), asf)
-    names, parents, offsets, ends, jb = skeleton_layout(asf)
-    file_scale = 0.0254 / asf["length_unit"]
-    res = conventions.resolve(names, parents, offsets, explicit_scale=scale, file_scale=file_scale,
-                              file_unit_name="cmu_units" if abs(asf["length_unit"] - 0.45) < 1e-9 else "asf")
-    F, J = len(frames), len(names)
+def file_unit(length_unit: float):
+    """(metres per file unit, name) that an ASF's `:units length` states."""
+    name = "cmu_units" if abs(length_unit - 0.45) < 1e-9 else "asf_inches_over_length"  # C++ names
+    return 0.0254 / length_unit, name
+
+
+def _local_transforms(asf: Dict, frames: List[Dict[str, List[float]]], angle: float, jb: Dict[int, int],
+                      offsets: np.ndarray):
+    """Local rotations [F, J, 3, 3] and translations [F, J, 3] in file units and
+    axes; no frames: the rest pose as one frame."""
+    F, J = max(len(frames), 1), len(offsets)
     rot = np.broadcast_to(np.eye(3), (F, J, 3, 3)).copy()
-    root = np.broadcast_to(asf["root_pos"], (F, 3)).copy()
+    trans = np.broadcast_to(offsets, (F, J, 3)).copy()
+    if not frames:
+        return rot, trans
     for b, rb in enumerate(asf["bones"]):
         if not rb["dofs"]:
             continue
@@ -166,12 +181,36 @@ def load(asf_path: str, amc_path: str, fps: Optional[float] = bvh.TARGET_FPS, so
             if d in ("rx", "ry", "rz"):
                 ang[:, "xyz".index(d[1])] = vals[:, k] * angle
                 order += d[1].upper()
-            elif b == 0 and d in ("tx", "ty", "tz"):
-                root[:, "xyz".index(d[1])] = vals[:, k]
+            elif b == 0 and d in ("tx", "ty", "tz"):  # the root's absolute translation
+                trans[:, 0, "xyz".index(d[1])] = vals[:, k]
         M = _rot(order or "XYZ", ang)
         rot[:, jb[b]] = C @ M @ C.T
+    return rot, trans
+
+
+def load(asf_path: str, amc_path: str, fps: Optional[float] = bvh.TARGET_FPS, source_fps: float = 120.0,
+         scale: float = 0.0, up: Optional[str] = None, forward: Optional[str] = None,
+         sampled_only: bool = False) -> bvh.Motion:
+    """Reads an ASF/AMC pair into the output convention. ``sampled_only`` keeps
+    only the frames the convention inference sampled (``resolved.sample_frames``),
+    unresampled: what upe_train.inspect reports."""
+    with open(asf_path, encoding="utf-8", errors="replace", newline="") as fh:
+        asf = parse_asf(fh.read())
+    with open(amc_path, encoding="utf-8", errors="replace", newline="") as fh:
+        frames, angle = parse_amc(fh.read(), asf)
+    names, parents, offsets, ends, jb = skeleton_layout(asf)
+    sampled = conventions.sample_frames(len(frames))
+    rot, trans = _local_transforms(asf, [frames[f] for f in sampled], angle, jb, offsets)
+    samples = conventions.fk_world(parents, rot, trans)
+    file_scale, unit = file_unit(asf["length_unit"])
+    res = conventions.resolve(names, parents, samples, explicit_scale=scale, file_scale=file_scale,
+                              file_unit_name=unit, up=up, forward=forward, frames=sampled or [-1])
+    if not sampled_only:
+        rot, trans = _local_transforms(asf, frames, angle, jb, offsets)
+        if not frames:
+            rot, trans = rot[:0], trans[:0]
     m = res.m
     rot = m @ rot @ m.T
     sk = bvh.Skeleton(names, parents, res.scale * offsets @ m.T, ends)
-    mo = bvh.Motion(sk, rot, res.scale * root @ m.T, source_fps, amc_path, res, [])
-    return bvh.resample(mo, fps) if fps else mo
+    mo = bvh.Motion(sk, rot, res.scale * trans[:, 0] @ m.T, source_fps, amc_path, res, [])
+    return bvh.resample(mo, fps) if fps and not sampled_only else mo

@@ -10,8 +10,10 @@ Summary (the document has the details):
 * pelvis: the first joint with >= 2 children reached from the root through
   single-child links; its largest child subtree is the upper body;
 * up: per sample, centroid(upper body) - centroid(other pelvis subtrees) snapped
-  to a signed axis; a vote over the samples (>= 60% needed, and the root must not
-  travel along up by more than 0.75 x the height);
+  to a signed axis; a vote over the samples (>= 60% needed). A clip that is
+  never upright (crawling throughout) looks like an upright figure in a turned
+  world and needs its up axis given (the training pipeline takes the one its
+  directory agrees on: dataset.load_bvh);
 * height / unit: lower medians over the samples of the extent along up and of
   the pelvis above the lowest joint; the first plausible unit of metres, cm, mm,
   inches, CMU units, otherwise normalised to 1.7 m;
@@ -32,7 +34,6 @@ AXIS_ORDER = ["+X", "-X", "+Y", "-Y", "+Z", "-Z"]  # the vote's tie order
 UNITS = [(1.0, "metres"), (0.01, "centimetres"), (0.001, "millimetres"), (0.0254, "inches"), (0.0254 / 0.45, "cmu_units")]
 MAX_SAMPLES = 64
 UP_MIN_SHARE = 0.6  # the winning up axis needs this share of the votes
-ROOT_TRAVEL_MAX = 0.75  # root range along up, as a fraction of the height
 NORMALISED_HEIGHT = 1.7  # metres, when no unit fits
 
 # The file axis that becomes +Z under the minimal rotation taking up to +Y.
@@ -339,13 +340,6 @@ def resolve(names, parents, samples, explicit_scale: float = 0.0, file_scale: fl
     u = axis_vector(up)
     h = samples @ u  # [S, J]
     height = lower_median(h.max(1) - h.min(1))
-    if votes:
-        travel = float(h[:, 0].max() - h[:, 0].min())
-        if travel > ROOT_TRAVEL_MAX * height:
-            raise ConventionError(
-                f"up axis cannot be inferred: the root moves {travel:.6g} along {up} over the sampled frames, more "
-                f"than {ROOT_TRAVEL_MAX} x the height {height:.6g} (the figure travels along up: crawling or "
-                f"lying?); give the up axis")
     if forward is None:
         forward = DEFAULT_FORWARD[up]
     if abs(axis_vector(forward) @ u) > 0.5:

@@ -11,20 +11,31 @@ sha1(group key); held-out groups are drawn in that order from those no longer th
 the convention's median group (so one long take is never the whole training set):
 n >= 2 groups -> 1 test group (+10% more for n >= 20); n >= 4 -> 1 validation group.
 Everything else is train.
+
+A take is read with the up axis that the takes of its directory agree on
+(``load_bvh``): the rule in docs/CONVENTIONS.md reads the animation, and a take
+that is not upright in most frames (lying down half the clip) has no up of its
+own, while one that is never upright (crawling throughout) looks like an upright
+figure in a turned world. Such takes are read with the directory's up axis and
+unit, with a warning.
 """
 
 from __future__ import annotations
 
+import collections
 import glob
 import hashlib
 import json
+import logging
 import os
 from dataclasses import dataclass
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
-from . import anchor, bvh, mapping, normalise
+from . import anchor, bvh, conventions, mapping, normalise
+
+log = logging.getLogger(__name__)
 
 DATA_ROOT = os.environ.get("UPE_DATA", os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared", "data"))
 FPS = 30.0
@@ -44,13 +55,17 @@ SUBSETS = [
     # 120; at 120 the feet oscillate at ~2 Hz (walking in this data: 1.05 Hz), so we
     # follow the readme, for beemsoft's salsa too (same subjects, same cgspeed conversion).
     dict(dir="cmu_mocap/daz_friendly_acrnn/salsa", fps=60.0, group=_salsa_acrnn),
-    dict(dir="cmu_mocap/daz_friendly_acrnn/martial", group=lambda n: "cmu_135_acrnn_" + n),
+    # Martial arts: a low stance most of the time, so the median animated height
+    # (1.30 m) fits no unit and would be "normalised"; the files are Daz cm.
+    dict(dir="cmu_mocap/daz_friendly_acrnn/martial", scale=0.01, group=lambda n: "cmu_135_acrnn_" + n),
     dict(dir="cmu_mocap/daz_friendly_acrnn/indian", group=lambda n: "acrnn_indian_" + n),
     # beemsoft multiplied every length by 1/128 of Daz centimetres: 1 unit = 1.28 m.
     dict(dir="cmu_mocap/daz_friendly_salsa_beemsoft", fps=60.0, scale=1.28,
          group=lambda n: "cmu_salsa_" + n.split("_")[1]),
     dict(dir="cmu_mocap/daz_friendly_eunhoj", group=lambda n: "cmu_" + n),
-    dict(dir="cmu_mocap/m21_reduced_60fps", skip=lambda n: n == "t_rest_template", group=lambda n: "m21_" + n),
+    # cm (data README); jump-across's median height fits no unit.
+    dict(dir="cmu_mocap/m21_reduced_60fps", scale=0.01, skip=lambda n: n == "t_rest_template",
+         group=lambda n: "m21_" + n),
     # FAIR: one actor but wave_hello's header is scaled differently; the unit is
     # inferred ("normalised" to 1.7 m), which makes the actor the same size in all four.
     dict(dir="fair_animated_drawings/fair1", group=lambda n: "fair_" + n),
@@ -80,7 +95,66 @@ def list_takes(root: str = DATA_ROOT) -> List[Take]:
 
 
 def load_take(t: Take, root: str = DATA_ROOT) -> bvh.Motion:
-    return bvh.load(os.path.join(root, t.path), fps=FPS, scale=t.scale, source_fps=t.source_fps or None)
+    return load_bvh(os.path.join(root, t.path), fps=FPS, scale=t.scale, source_fps=t.source_fps or None)
+
+
+_DIRECTORY_CONVENTIONS: Dict[str, Tuple[Optional[str], float, str]] = {}
+
+
+def directory_convention(directory: str) -> Tuple[Optional[str], float, str]:
+    """(up, scale, summary) that the BVH takes of a directory agree on: the up axis
+    most of the takes whose conventions can be inferred have, and its unit when
+    most of those have the same named unit (scale 0 otherwise: infer it). up is
+    None when no axis has a majority. Cached per directory."""
+    key = os.path.realpath(directory)
+    if key not in _DIRECTORY_CONVENTIONS:
+        found = []
+        paths = sorted(glob.glob(os.path.join(key, "*.bvh")))
+        for p in paths:
+            try:
+                r = bvh.resolve(bvh.read(p))
+            except ValueError:
+                continue
+            found.append((r.source_up, r.unit_name, r.scale))
+        up, scale, summary = None, 0.0, f"no take of {len(paths)} in {directory} has inferable conventions"
+        if found:
+            a, n = collections.Counter(f[0] for f in found).most_common(1)[0]
+            summary = f"{n} of {len(found)} takes with inferable conventions in {directory} are {a} up"
+            if 2 * n > len(found):
+                up = a
+                units = collections.Counter((f[1], f[2]) for f in found if f[0] == a)
+                (unit, mpu), k = units.most_common(1)[0]
+                if unit in dict((nm, m) for m, nm in conventions.UNITS) and 2 * k > n:
+                    scale = mpu
+                    summary += f", {k} in {unit}"
+        _DIRECTORY_CONVENTIONS[key] = (up, scale, summary)
+    return _DIRECTORY_CONVENTIONS[key]
+
+
+def load_bvh(path: str, fps: Optional[float] = FPS, scale: float = 0.0, source_fps: Optional[float] = None,
+             up: Optional[str] = None) -> bvh.Motion:
+    """bvh.load for the training pipeline. Unless ``up`` is given, a take whose up
+    axis cannot be inferred (conventions.ConventionError) or differs from the one
+    most takes of its directory have is read with the directory's up axis and
+    unit (unless ``scale`` is given: a lying figure's height says nothing about
+    the unit), with a warning."""
+    if up is not None:
+        return bvh.load(path, fps=fps, scale=scale, source_fps=source_fps, up=up)
+    try:
+        m = bvh.load(path, fps=fps, scale=scale, source_fps=source_fps)
+        why = None
+    except conventions.ConventionError as e:
+        m, why = None, str(e)
+    d_up, d_scale, summary = directory_convention(os.path.dirname(path))
+    if m is not None and (d_up is None or m.resolved.source_up == d_up):
+        return m
+    if d_up is None:
+        raise conventions.ConventionError(f"{path}: {why}; and {summary}")
+    if why is None:
+        why = f"its frames say {m.resolved.source_up} up"
+    log.warning("%s: %s; read with %s up%s (%s)", path, why, d_up,
+                "" if scale or not d_scale else f", {d_scale:g} m per unit", summary)
+    return bvh.load(path, fps=fps, scale=scale or d_scale, source_fps=source_fps, up=d_up)
 
 
 def assign_splits(groups: Dict[str, Dict]) -> Dict[str, str]:

@@ -258,7 +258,7 @@ def load_dirs(dirs: Sequence[str], root: str = dataset.DATA_ROOT, minutes: Optio
             split = fsplit[p]
             seed = mapping.seed_of(os.path.basename(p))
         else:
-            m = bvh.load(p, fps=fps)
+            m = dataset.load_bvh(p, fps=fps)  # a directory vote where a take's up cannot be inferred
             split = fsplit[p]
             seed = mapping.seed_of(os.path.basename(p))
         if character:
