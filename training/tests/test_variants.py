@@ -59,10 +59,12 @@ def test_original_is_rewritten_exactly(bases):
         assert back.skeleton.names == raw.skeleton.names and back.channels == raw.channels
         assert np.array_equal(back.data, raw.data) and np.array_equal(back.skeleton.offsets, raw.skeleton.offsets)
         assert back.frame_time == raw.frame_time
-        # the raw FK of this module agrees with upe_train.bvh's reading of the same file
-        rot, trans = V.raw_local(raw)
-        ref_rot, ref_trans = bvh._local_transforms(raw)
-        assert np.allclose(rot, ref_rot, atol=1e-14) and np.allclose(trans, ref_trans, atol=1e-12)
+        # the raw local transforms of this module agree with upe_train.bvh's reading of the same file
+        ref = getattr(bvh, "_local_transforms", None)  # private there: checked only while it exists
+        if ref is not None:
+            rot, trans = V.raw_local(raw)
+            ref_rot, ref_trans = ref(raw)
+            assert np.allclose(rot, ref_rot, atol=1e-14) and np.allclose(trans, ref_trans, atol=1e-12)
 
 
 @pytest.mark.parametrize("variant", list(V.VARIANTS))
