@@ -55,6 +55,12 @@
 // L_j exp(omega_j), omega in joint j's frame) is available separately through
 // ik_gradient(): one FK pass forward, one accumulation pass backward.
 //
+// Several roots (parent -1 after joint 0, as glTF skins have): every root's
+// rotation is solved like any joint's; joint 0 sits at the given root
+// translation (solved with solve_root_translation), every other root at its
+// rest translation (FkJob's convention), which the refiner never moves: its
+// outputs are rotations and joint 0's translation.
+//
 // Threading: an IkRefiner is immutable after create() and may be shared; all
 // per-call memory is in an IkContext (one per character or thread). run()
 // neither allocates nor throws.
@@ -203,7 +209,8 @@ class IkRefiner {
     r.rest_q_ = skeleton.rest_rotations;
     r.w2_.assign(n, 1.0f);
     r.has_children_.assign(n, 0);
-    for (std::size_t j = 1; j < n; ++j) r.has_children_[static_cast<std::size_t>(r.parents_[j])] = 1;
+    for (std::size_t j = 1; j < n; ++j)  // roots after joint 0 (parent -1) are nobody's child
+      if (r.parents_[j] >= 0) r.has_children_[static_cast<std::size_t>(r.parents_[j])] = 1;
     for (std::size_t j = 0; j < n; ++j) {
       if (!weights.empty()) {
         const float w = weights[j];

@@ -1,0 +1,87 @@
+// Regression tests for the runtime bugs of issue 18 ("Bugs"), one TEST_CASE
+// per bug (select them with -tc='bug*'). Each failed (or crashed, or hung)
+// before its fix.
+#include <doctest/doctest.h>
+
+#include <pthread.h>
+
+#include <climits>
+#include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <cstring>
+#include <new>
+#include <string>
+#include <vector>
+
+#include "allocation_counter.hpp"
+#include "upe/aligned_buffer.hpp"
+#include "upe/fk.hpp"
+#include "upe/ik/ik_refiner.hpp"
+#include "upe/mlp/load_mlp.hpp"
+#include "upe/retarget/joint_map.hpp"
+#include "upe/retarget/model.hpp"
+#include "upe/retarget/retarget.hpp"
+#include "upe/skeleton.hpp"
+#include "upe/status.hpp"
+#include "upe/weights/read_file.hpp"
+
+namespace {
+
+// Three roots (as glTF skins have): two chains and a lone joint.
+upe::Skeleton three_roots() {
+  upe::Skeleton s;
+  s.add_joint("a0", -1, {0, 0, 0});
+  s.add_joint("a1", 0, {0, 0.3f, 0});
+  s.add_joint("a2", 1, {0, 0.3f, 0});
+  s.add_joint("b0", -1, {1, 0, 0});
+  s.add_joint("b1", 3, {0.3f, 0, 0});
+  s.add_joint("b2", 4, {0.3f, 0, 0});
+  s.add_joint("c0", -1, {0, 0, 1});
+  return s;
+}
+
+glm::quat axis_angle(float x, float y, float z, float angle) {
+  return upe::quat_from_axis_angle(glm::normalize(glm::vec3(x, y, z)), angle);
+}
+
+}  // namespace
+
+TEST_CASE("bug 1: IkRefiner with several roots: no out-of-bounds write, every root's chain solved") {
+  const upe::Skeleton s = three_roots();
+  REQUIRE(upe::validate_skeleton(s).is_ok());  // several roots are valid skeletons
+  upe::IkSettings settings;
+  settings.max_iterations = 60;
+  settings.min_relative_decrease = 0.0f;
+  upe::IkRefiner refiner;
+  upe::Status st = upe::IkRefiner::create(s, settings, {}, {}, refiner);  // ASan: OOB write before the fix
+  REQUIRE_MESSAGE(st.is_ok(), st.message());
+  upe::IkContext ctx;
+  REQUIRE(upe::IkContext::create(refiner, ctx).is_ok());
+  // Targets: FK of a pose that turns both chains, the second root included.
+  std::vector<glm::quat> pose(s.rest_rotations);
+  pose[0] = axis_angle(0, 0, 1, 0.4f);
+  pose[1] = axis_angle(1, 0, 0, 0.5f);
+  pose[3] = axis_angle(0, 0, 1, 0.6f);  // the second root's rotation moves b1 and b2
+  pose[4] = axis_angle(0, 1, 0, 0.3f);
+  const std::size_t n = s.parents.size();
+  std::vector<glm::vec3> targets(n);
+  upe::FkJob fk{&s, 1, pose, {}, {}, targets, {}};
+  REQUIRE(fk.run().is_ok());
+  std::vector<glm::quat> solution(s.rest_rotations);
+  glm::vec3 root = s.rest_translations[0];
+  upe::IkResult result;
+  st = refiner.run(ctx, targets, solution, root, &result);
+  REQUIRE_MESSAGE(st.is_ok(), st.message());
+  CHECK(result.max_error < 1e-3f);
+  std::vector<glm::vec3> got(n);
+  upe::FkJob fk2{&s, 1, solution, {}, {}, got, {}};
+  REQUIRE(fk2.run().is_ok());
+  for (std::size_t j = 0; j < n; ++j) CHECK(glm::length(got[j] - targets[j]) < 1e-3f);
+  // The extra roots stay where their rest translation puts them.
+  CHECK(got[3] == s.rest_translations[3]);
+  CHECK(got[6] == s.rest_translations[6]);
+  // The gradient path is fine with several roots too.
+  std::vector<glm::vec3> grad(n);
+  CHECK(refiner.gradient(ctx, targets, solution, root, grad).is_ok());
+}
