@@ -85,3 +85,34 @@ TEST_CASE("bug 1: IkRefiner with several roots: no out-of-bounds write, every ro
   std::vector<glm::vec3> grad(n);
   CHECK(refiner.gradient(ctx, targets, solution, root, grad).is_ok());
 }
+
+TEST_CASE("bug 2: map_joints_by_name validates its skeleton: cycles and bad parents are errors, not hangs") {
+  // Head -> Neck -> Spine -> Neck: a parent cycle (the spine walk looped forever before the fix).
+  upe::Skeleton cycle;
+  cycle.add_joint("Hips", -1, {0, 1, 0});
+  cycle.add_joint("Spine", 2, {0, 0.1f, 0});
+  cycle.add_joint("Neck", 1, {0, 0.1f, 0});
+  cycle.add_joint("Head", 2, {0, 0.1f, 0});
+  upe::JointMap m;
+  upe::Status st = upe::map_joints_by_name(cycle, {}, m);
+  CHECK(st.code() == upe::ErrorCode::bad_skeleton);
+  const std::string msg = st.message();
+  CHECK(msg.find("map_joints_by_name") != std::string::npos);
+  CHECK(msg.find("('Spine') has parent 2") != std::string::npos);
+  // A parent out of range (read out of bounds before the fix).
+  upe::Skeleton out_of_range = cycle;
+  out_of_range.parents = {-1, 0, 1, 17};
+  CHECK(upe::map_joints_by_name(out_of_range, {}, m).code() == upe::ErrorCode::bad_skeleton);
+  // Arrays that disagree, an empty skeleton.
+  upe::Skeleton short_names = cycle;
+  short_names.names.pop_back();
+  CHECK(upe::map_joints_by_name(short_names, {}, m).code() == upe::ErrorCode::bad_skeleton);
+  CHECK(upe::map_joints_by_name(upe::Skeleton{}, {}, m).code() == upe::ErrorCode::bad_skeleton);
+  // A valid skeleton with several roots still maps (errors only for what is missing).
+  upe::Skeleton roots = cycle;
+  roots.parents = {-1, 0, 1, 2};
+  roots.add_joint("Prop", -1, {1, 0, 0});
+  st = upe::map_joints_by_name(roots, {}, m);
+  CHECK(st.code() == upe::ErrorCode::unknown_joint);
+  CHECK(std::string(st.message()).find("required joints unmapped") != std::string::npos);
+}

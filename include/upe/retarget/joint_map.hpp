@@ -235,13 +235,17 @@ struct Candidate {
 
 }  // namespace detail
 
-// Maps by the rules above, then applies `overrides`. Errors: unknown_joint
-// (an override names an anchor or skeleton joint that does not exist, or
-// required joints are unmapped: the message lists them), invalid_argument (one
-// skeleton joint mapped to two anchor joints).
+// Maps by the rules above, then applies `overrides`. Errors: those of
+// validate_skeleton (prefixed "map_joints_by_name: "), unknown_joint (an
+// override names an anchor or skeleton joint that does not exist, or required
+// joints are unmapped: the message lists them), invalid_argument (one skeleton
+// joint mapped to two anchor joints).
 [[nodiscard]] inline Status map_joints_by_name(const Skeleton& s, Span<const JointNameOverride> overrides,
                                                JointMap& out) {
   using detail::find_key;
+  // The ancestor walks below rely on parents before children (no cycles).
+  if (const Status st = validate_skeleton(s); !st)
+    return Status::error(st.code(), "map_joints_by_name: %s", st.message());
   const int n = s.joint_count();
   std::vector<detail::Candidate> c;
   for (int j = 0; j < n; ++j) c.push_back({j, parse_joint_name(s.names[static_cast<std::size_t>(j)])});
