@@ -116,3 +116,51 @@ TEST_CASE("bug 2: map_joints_by_name validates its skeleton: cycles and bad pare
   CHECK(st.code() == upe::ErrorCode::unknown_joint);
   CHECK(std::string(st.message()).find("required joints unmapped") != std::string::npos);
 }
+
+namespace {
+std::string weights_path(const char* name) { return std::string(UPE_TEST_DATA_DIR) + "/weights/" + name; }
+}  // namespace
+
+TEST_CASE("bug 3: load_mlp from a weights file at an odd address (UBSan clean, same network)") {
+  for (const char* name : {"mlp_f32.upew", "mlp_f16.upew", "mlp_bf16.upew"}) {
+    CAPTURE(name);
+    std::vector<std::uint8_t> bytes;
+    REQUIRE(upe::read_file_bytes(weights_path(name).c_str(), bytes).is_ok());
+    // The same bytes at an address that is 1 mod 64 (misaligned for every element type).
+    std::vector<std::uint8_t> storage(bytes.size() + 128);
+    std::size_t shift = 0;
+    while ((reinterpret_cast<std::uintptr_t>(storage.data() + shift) & 63u) != 1u) ++shift;
+    std::uint8_t* odd = storage.data() + shift;
+    std::memcpy(odd, bytes.data(), bytes.size());
+    upe::WeightsFile aligned_file, odd_file;
+    REQUIRE(upe::WeightsFile::parse(bytes, aligned_file).is_ok());
+    upe::Status st = upe::WeightsFile::parse(upe::Span<const std::uint8_t>(odd, bytes.size()), odd_file);
+    REQUIRE_MESSAGE(st.is_ok(), st.message());
+    // As stored, and re-encoded to every storage at load.
+    std::vector<upe::WeightLoadOptions> loads(1);
+    for (const upe::WeightStorage as :
+         {upe::WeightStorage::f32, upe::WeightStorage::f16, upe::WeightStorage::bf16, upe::WeightStorage::bf16_dot}) {
+      upe::WeightLoadOptions opt;
+      opt.convert = true;
+      opt.storage = as;
+      loads.push_back(opt);
+    }
+    for (const upe::WeightLoadOptions& opt : loads) {
+      CAPTURE(upe::storage_name(opt.storage));
+      CAPTURE(opt.convert);
+      upe::Mlp a, b;
+      REQUIRE(upe::load_mlp(aligned_file, "mlp", a, opt).is_ok());
+      st = upe::load_mlp(odd_file, "mlp", b, opt);  // UBSan: misaligned load before the fix
+      REQUIRE_MESSAGE(st.is_ok(), st.message());
+      upe::MlpContext ca, cb;
+      REQUIRE(upe::MlpContext::create(a, 1, ca).is_ok());
+      REQUIRE(upe::MlpContext::create(b, 1, cb).is_ok());
+      std::vector<float> in(static_cast<std::size_t>(a.input_size()));
+      for (std::size_t i = 0; i < in.size(); ++i) in[i] = 0.1f * static_cast<float>(i % 7) - 0.3f;
+      std::vector<float> oa(static_cast<std::size_t>(a.output_size())), ob(oa.size());
+      REQUIRE(a.run(ca, in, oa).is_ok());
+      REQUIRE(b.run(cb, in, ob).is_ok());
+      CHECK(std::memcmp(oa.data(), ob.data(), sizeof(float) * oa.size()) == 0);
+    }
+  }
+}

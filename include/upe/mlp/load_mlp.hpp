@@ -5,6 +5,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <string_view>
 #include <vector>
 
@@ -44,23 +45,31 @@ struct WeightLoadOptions {
 
 namespace detail {
 // `n` weights of `from` (bit patterns for 16-bit) re-encoded as `to` into `dst`.
+// `src` may sit at any address (the weights file is the caller's buffer, its
+// alignment is only checked relative to the buffer's start): every element is
+// read and written through memcpy, never through a float / uint16_t pointer.
 inline void convert_weights(const void* src, WeightStorage from, WeightStorage to, std::size_t n,
                             std::vector<unsigned char>& dst) {
-  dst.resize(n * static_cast<std::size_t>(storage_bytes(to)));
+  const unsigned char* in = static_cast<const unsigned char*>(src);
+  const std::size_t in_bytes = static_cast<std::size_t>(storage_bytes(from));
+  const std::size_t out_bytes = static_cast<std::size_t>(storage_bytes(to));
+  dst.resize(n * out_bytes);
   for (std::size_t e = 0; e < n; ++e) {
     float v = 0.0f;
-    if (from == WeightStorage::f32)
-      v = static_cast<const float*>(src)[e];
-    else if (from == WeightStorage::f16)
-      v = f16_to_f32(static_cast<const std::uint16_t*>(src)[e]);
-    else  // bf16 (files never hold bf16_dot)
-      v = bf16_to_f32(static_cast<const std::uint16_t*>(src)[e]);
-    if (to == WeightStorage::f32)
-      reinterpret_cast<float*>(dst.data())[e] = v;
-    else if (to == WeightStorage::f16)
-      reinterpret_cast<std::uint16_t*>(dst.data())[e] = f32_to_f16(v);
-    else  // bf16 and bf16_dot store the same bits
-      reinterpret_cast<std::uint16_t*>(dst.data())[e] = f32_to_bf16(v);
+    std::uint16_t h = 0;
+    if (from == WeightStorage::f32) {
+      std::memcpy(&v, in + e * in_bytes, sizeof(v));
+    } else {
+      std::memcpy(&h, in + e * in_bytes, sizeof(h));
+      v = from == WeightStorage::f16 ? f16_to_f32(h) : bf16_to_f32(h);  // files never hold bf16_dot
+    }
+    unsigned char* out = dst.data() + e * out_bytes;
+    if (to == WeightStorage::f32) {
+      std::memcpy(out, &v, sizeof(v));
+    } else {
+      h = to == WeightStorage::f16 ? f32_to_f16(v) : f32_to_bf16(v);  // bf16 and bf16_dot store the same bits
+      std::memcpy(out, &h, sizeof(h));
+    }
   }
 }
 }  // namespace detail

@@ -147,20 +147,20 @@ class Mlp {
         return Status::error(ErrorCode::non_finite, "MLP layer %d: bias %d is not finite", i, o);
     }
     unsigned char* dst = packed_.data() + l.weight_offset;
+    // The source weights may sit at any address: read them byte-wise only.
+    const unsigned char* w = static_cast<const unsigned char*>(src.weights);
     if (storage_ == WeightStorage::f32) {
-      const float* w = static_cast<const float*>(src.weights);
       for (std::size_t e = 0; e < static_cast<std::size_t>(l.in) * static_cast<std::size_t>(l.out); ++e) {
         float v;
-        std::memcpy(&v, reinterpret_cast<const unsigned char*>(w) + 4 * e, 4);
+        std::memcpy(&v, w + 4 * e, 4);
         if (!std::isfinite(v))
           return Status::error(ErrorCode::non_finite, "MLP layer %d: weight %zu is not finite", i, e);
       }
       pack_as(w, l, reinterpret_cast<float*>(dst));
     } else {
-      const std::uint16_t* w = static_cast<const std::uint16_t*>(src.weights);
       for (std::size_t e = 0; e < static_cast<std::size_t>(l.in) * static_cast<std::size_t>(l.out); ++e) {
         std::uint16_t v;
-        std::memcpy(&v, reinterpret_cast<const unsigned char*>(w) + 2 * e, 2);
+        std::memcpy(&v, w + 2 * e, 2);
         const bool finite = finite_bits(storage_, v);
         if (!finite) return Status::error(ErrorCode::non_finite, "MLP layer %d: weight %zu is not finite", i, e);
       }
@@ -176,7 +176,7 @@ class Mlp {
   }
 
   template <class T>
-  static void pack_as(const T* w, const Layer& l, T* dst) {
+  static void pack_as(const unsigned char* w, const Layer& l, T* dst) {
     if (kernels::kPanel == 1) {
       // Row-major: copy rows, padding rows stay zero.
       std::memcpy(dst, w, sizeof(T) * static_cast<std::size_t>(l.in) * static_cast<std::size_t>(l.out));
