@@ -164,3 +164,51 @@ TEST_CASE("bug 3: load_mlp from a weights file at an odd address (UBSan clean, s
     }
   }
 }
+
+namespace {
+std::string shipped(const char* file) { return std::string(UPE_TEST_DATA_DIR) + "/../../models/" + file; }
+}  // namespace
+
+TEST_CASE("bug 4: ik_result and predicted_target_joints out of range") {
+  upe::CoreModel core;
+  upe::TopologyModel src, tgt;
+  REQUIRE(upe::CoreModel::load_file(shipped("core_bf16.upew").c_str(), core).is_ok());
+  REQUIRE(upe::TopologyModel::load_file(shipped("cmu_mb_bf16.upew").c_str(), core, src).is_ok());
+  REQUIRE(upe::TopologyModel::load_file(shipped("m21_bf16.upew").c_str(), core, tgt).is_ok());
+  upe::RetargetOptions options;
+  options.refine = true;
+  upe::RetargetContext ctx;
+  REQUIRE(upe::RetargetContext::create(core, &src, &tgt, 2, options, ctx).is_ok());
+  const upe::Skeleton& ss = src.skeleton();
+  const std::size_t jt = static_cast<std::size_t>(tgt.joint_count());
+  std::vector<glm::quat> rot(ss.rest_rotations);
+  for (std::size_t j = 1; j < rot.size(); j += 3) rot[j] = axis_angle(1, 0.2f, 0, 0.3f) * rot[j];
+  const glm::vec3 root = ss.rest_translations[0];
+  std::vector<glm::quat> out_rot(jt);
+  glm::vec3 out_root(0.0f);
+  REQUIRE(
+      ctx.retarget(rot, upe::Span<const glm::vec3>(&root, 1), out_rot, upe::Span<glm::vec3>(&out_root, 1), 1).is_ok());
+  REQUIRE(ctx.ik_result(0).iterations > 0);
+  // Out of range: an empty result, never character 0's (returned slot 0 before the fix).
+  for (const int bad : {-1, 2, 64, 1000, INT_MIN, INT_MAX}) {
+    CAPTURE(bad);
+    const upe::IkResult& r = ctx.ik_result(bad);
+    CHECK(r.iterations == 0);
+    CHECK(!r.converged);
+    CHECK(r.max_error == 0.0f);
+    upe::IkResult checked;
+    CHECK(ctx.ik_result(bad, checked).code() == upe::ErrorCode::invalid_argument);
+    CHECK(ctx.predicted_target_joints(bad).empty());  // pointed past the buffer before the fix
+  }
+  upe::IkResult r0;
+  REQUIRE(ctx.ik_result(0, r0).is_ok());
+  CHECK(r0.iterations == ctx.ik_result(0).iterations);
+  CHECK(ctx.ik_result(1, r0).is_ok());  // in range (max_batch 2), not run this frame
+  CHECK(ctx.predicted_target_joints(0).size() == 3 * jt);
+  CHECK(ctx.predicted_target_joints(1).size() == 3 * jt);
+  // An encode-only context has no target joints at all.
+  upe::RetargetContext enc;
+  REQUIRE(upe::RetargetContext::create(core, &src, nullptr, 1, options, enc).is_ok());
+  CHECK(enc.predicted_target_joints(0).empty());
+  CHECK(enc.ik_result(0).iterations == 0);
+}

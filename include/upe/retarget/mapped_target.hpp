@@ -220,6 +220,7 @@ class MappedTargetContext {
     c.prev_root_.resize(B);
     c.frame_.resize(B);
     c.started_.assign(B, 0);
+    c.results_.assign(B, IkResult());
     c.locks_.assign(B * kFeet, FootLock());
     UPE_TRY(MlpContext::create_for_width(core.max_padded_width(), max_batch, c.mlp_));
     out = std::move(c);
@@ -242,8 +243,22 @@ class MappedTargetContext {
   // The character's overall size relative to the core's neutral anchor (1 with normalise_size off).
   [[nodiscard]] float size() const { return size_; }
   [[nodiscard]] const RetargetTiming& timing() const { return timing_; }
+  // Refiner results of the last decode, per character in 0..max_batch-1. The
+  // checked form: invalid_argument for a character out of range.
+  [[nodiscard]] Status ik_result(int character, IkResult& out) const {
+    if (character < 0 || static_cast<std::size_t>(character) >= results_.size())
+      return Status::error(ErrorCode::invalid_argument, "ik_result: character %d is not in 0..%zu", character,
+                           results_.size() == 0 ? std::size_t{0} : results_.size() - 1);
+    out = results_[static_cast<std::size_t>(character)];
+    return Status::ok();
+  }
+  // The same, unchecked form: out of range gives an empty result (iterations 0,
+  // errors 0, not converged), never another character's.
   [[nodiscard]] const IkResult& ik_result(int character) const {
-    return results_[static_cast<std::size_t>(character) < kMaxResults ? static_cast<std::size_t>(character) : 0];
+    static const IkResult kNone{};
+    return character >= 0 && static_cast<std::size_t>(character) < results_.size()
+               ? results_[static_cast<std::size_t>(character)]
+               : kNone;
   }
   // World targets of the last decode for character 0 (joint_count entries; unmapped joints are stale).
   [[nodiscard]] Span<const glm::vec3> last_targets() const { return targets_; }
@@ -327,7 +342,7 @@ class MappedTargetContext {
       IkResult res;
       const IkRefiner& r = first ? first_refiner_ : refiner_;
       UPE_TRY(r.run(ik_ctx_, targets_, Span<glm::quat>(R, n_), root_t, &res));
-      if (b < kMaxResults) results_[b] = res;
+      results_[b] = res;
       for (std::size_t j = 0; j < n_; ++j) prev[j] = R[j];  // warm start: the refiner's own solution
       if (options_.leg_ik && planted != 0) UPE_TRY(pin_legs(R, root_t, planted));
       prev_root_[b] = root_t;
@@ -339,7 +354,6 @@ class MappedTargetContext {
   }
 
  private:
-  static constexpr std::size_t kMaxResults = 64;
   static constexpr std::size_t kFeet = 4;  // anchor 7, 8, 10, 11: ankles, toe bases (RootMotion::contacts bits)
   // targets_ are world positions here.
   // Returns the bits of the feet planted (pinned) this frame.
@@ -397,7 +411,7 @@ class MappedTargetContext {
   std::vector<FootLock> locks_;
   IkRefiner refiner_, first_refiner_;
   IkContext ik_ctx_;
-  IkResult results_[kMaxResults];
+  std::vector<IkResult> results_;  // max_batch
   RetargetTiming timing_;
   MlpContext mlp_;
 };

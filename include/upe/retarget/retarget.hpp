@@ -179,6 +179,7 @@ class RetargetContext {
       c.prev_solution_.resize(B * c.jt_);
       c.tgt_frame_.resize(B);
       c.tgt_started_.assign(B, 0);
+      c.ik_results_.assign(B, IkResult());
       // Root heights of the characters themselves (the module's value for its own SKEL).
       const float th =
           target_skeleton != nullptr ? rest_root_height(c.tgt_skel_, target->root()) : target->root_height();
@@ -258,12 +259,28 @@ class RetargetContext {
   [[nodiscard]] const Skeleton& source_skeleton() const { return src_skel_; }
   [[nodiscard]] const Skeleton& target_skeleton() const { return tgt_skel_; }
   [[nodiscard]] const RetargetTiming& timing() const { return timing_; }
-  // Refiner results of the last decode, per character (valid when refine is on).
-  [[nodiscard]] const IkResult& ik_result(int character) const {
-    return ik_results_[static_cast<std::size_t>(character) < kMaxResults ? static_cast<std::size_t>(character) : 0];
+  // Refiner results of the last decode (or solve_ik), per character in
+  // 0..max_batch()-1 (valid when refine is on). The checked form: invalid_argument
+  // for a character out of range or a context without a target.
+  [[nodiscard]] Status ik_result(int character, IkResult& out) const {
+    if (character < 0 || static_cast<std::size_t>(character) >= ik_results_.size())
+      return Status::error(ErrorCode::invalid_argument, "ik_result: character %d is not in 0..%zu", character,
+                           ik_results_.size() == 0 ? std::size_t{0} : ik_results_.size() - 1);
+    out = ik_results_[static_cast<std::size_t>(character)];
+    return Status::ok();
   }
-  // The normalised target joints g_T predicted for character b in the last decode (jt * 3 floats).
+  // The same, unchecked form: out of range gives an empty result (iterations 0,
+  // errors 0, not converged), never another character's.
+  [[nodiscard]] const IkResult& ik_result(int character) const {
+    static const IkResult kNone{};
+    return character >= 0 && static_cast<std::size_t>(character) < ik_results_.size()
+               ? ik_results_[static_cast<std::size_t>(character)]
+               : kNone;
+  }
+  // The normalised target joints g_T predicted for character b in the last
+  // decode (jt * 3 floats); empty for b out of 0..max_batch()-1 or without a target.
   [[nodiscard]] Span<const float> predicted_target_joints(int b) const {
+    if (b < 0 || b >= max_batch_ || jt_ == 0) return {};
     return Span<const float>(q_tgt_.data() + static_cast<std::size_t>(b) * 3 * jt_, 3 * jt_);
   }
 
@@ -374,7 +391,7 @@ class RetargetContext {
           for (std::size_t j = 0; j < jt_; ++j) R[j] = prev_solution_[b * jt_ + j];
         IkResult res;
         UPE_TRY(refiner_.run(ik_ctx_, targets_, Span<glm::quat>(R, jt_), root0, &res));
-        if (b < kMaxResults) ik_results_[b] = res;
+        ik_results_[b] = res;
         // The warm start keeps the refiner's solution; leg IK is applied on top each frame.
         for (std::size_t j = 0; j < jt_; ++j) prev_solution_[b * jt_ + j] = R[j];
         if (options_.leg_ik && planted != 0) UPE_TRY(pin_legs(R, root0, planted));
@@ -439,15 +456,13 @@ class RetargetContext {
       glm::vec3 root0 = tgt_->root() != 0 ? targets_[0] : glm::vec3(0.0f);
       IkResult res;
       UPE_TRY(refiner_.run(ik_ctx_, targets_, Span<glm::quat>(R, jt_), root0, &res));
-      if (b < kMaxResults) ik_results_[b] = res;
+      ik_results_[b] = res;
     }
     timing_.refine += since(t);
     return Status::ok();
   }
 
  private:
-  static constexpr std::size_t kMaxResults = 64;
-
   using Clock = std::chrono::steady_clock;
   [[nodiscard]] Clock::time_point now() const { return options_.measure_timing ? Clock::now() : Clock::time_point(); }
   [[nodiscard]] double since(Clock::time_point t) const {
@@ -633,7 +648,7 @@ class RetargetContext {
   std::vector<unsigned char> src_started_, tgt_started_;
   IkRefiner refiner_;
   IkContext ik_ctx_;
-  IkResult ik_results_[kMaxResults];
+  std::vector<IkResult> ik_results_;  // max_batch, with a target
   RetargetTiming timing_;
   std::vector<RootMotion> motion_rows_;  // retarget(): encode -> decode rows
   std::vector<RootFrame> frame_rows_;
