@@ -12,17 +12,30 @@
 namespace upe_test {
 namespace {
 std::atomic<long> g_allocations{0};
-}
+std::atomic<long> g_fail_after{-1};  // < 0: never fail
+}  // namespace
 long allocation_count() { return g_allocations.load(std::memory_order_relaxed); }
+void fail_allocations_after(long n) { g_fail_after.store(n, std::memory_order_relaxed); }
 }  // namespace upe_test
 
 namespace {
+// True when this allocation must fail (failure injection).
+bool injected_failure() {
+  long left = upe_test::g_fail_after.load(std::memory_order_relaxed);
+  while (left >= 0) {
+    if (left == 0) return true;
+    if (upe_test::g_fail_after.compare_exchange_weak(left, left - 1, std::memory_order_relaxed)) return false;
+  }
+  return false;
+}
 void* counted_alloc(std::size_t size) {
   upe_test::g_allocations.fetch_add(1, std::memory_order_relaxed);
+  if (injected_failure()) return nullptr;
   return std::malloc(size == 0 ? 1 : size);
 }
 void* counted_aligned_alloc(std::size_t size, std::size_t align) {
   upe_test::g_allocations.fetch_add(1, std::memory_order_relaxed);
+  if (injected_failure()) return nullptr;
   if (align < sizeof(void*)) align = sizeof(void*);
   const std::size_t rounded = (size + align - 1) / align * align;
   return std::aligned_alloc(align, rounded == 0 ? align : rounded);

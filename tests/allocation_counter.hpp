@@ -5,4 +5,8 @@
 
 namespace upe_test {
 long allocation_count();
-}
+// Failure injection for out-of-memory tests: after `n` more allocations
+// succeed, every allocation fails (operator new throws std::bad_alloc, the
+// nothrow forms return null) until this is called with n < 0 (the default).
+void fail_allocations_after(long n);
+}  // namespace upe_test

@@ -212,3 +212,75 @@ TEST_CASE("bug 4: ik_result and predicted_target_joints out of range") {
   CHECK(enc.predicted_target_joints(0).empty());
   CHECK(enc.ik_result(0).iterations == 0);
 }
+
+namespace {
+bool is_oom(const upe::Status& st) { return st.code() == upe::ErrorCode::out_of_memory; }
+}  // namespace
+
+TEST_CASE("bug 5: running out of memory is out_of_memory, never invalid_argument or an exception") {
+  // Sizes that cannot be allocated: refused before any allocation (the rounding overflowed before the fix).
+  upe::AlignedBuffer<unsigned char> bytes;
+  CHECK(!bytes.allocate(SIZE_MAX - 10));
+  CHECK(bytes.data() == nullptr);
+  CHECK(bytes.size() == 0);
+  CHECK(!bytes.allocate(SIZE_MAX / 2 + 1));
+  upe::AlignedBuffer<float> floats;
+  CHECK(!floats.allocate(SIZE_MAX / 4));
+  CHECK(!floats.allocate(SIZE_MAX / 8));
+  CHECK(floats.allocate(16));
+  CHECK(floats.size() == 16);
+  upe::MlpContext ctx;
+  upe::Status st = upe::MlpContext::create_for_width(INT_MAX, INT_MAX, ctx);
+  CHECK_MESSAGE(is_oom(st), st.message());
+  CHECK(std::string(st.message()).find("out of memory") != std::string::npos);
+
+  // Every allocation of a load path failing in turn (failure injection in the
+  // test binary's operator new): out_of_memory each time, no exception escapes.
+  std::vector<std::uint8_t> file_bytes;
+  REQUIRE(upe::read_file_bytes(weights_path("mlp_f16.upew").c_str(), file_bytes).is_ok());
+  upe::WeightsFile file;
+  REQUIRE(upe::WeightsFile::parse(file_bytes, file).is_ok());
+  upe::WeightLoadOptions convert;
+  convert.convert = true;
+  convert.storage = upe::WeightStorage::f32;
+  const upe::Skeleton skel = three_roots();
+  upe::Skeleton named;
+  for (const char* j : {"Hips", "LeftUpLeg", "LeftLeg", "LeftFoot", "Spine", "Neck", "Head"})
+    named.add_joint(j, named.joint_count() - 1, {0, 0.1f, 0});
+  enum Path { kLoadMlp, kRefiner, kContext, kMap, kPaths };
+  for (int path = 0; path < kPaths; ++path) {
+    CAPTURE(path);
+    int failures = 0, other = 0;
+    bool done = false;
+    upe::IkRefiner refiner;
+    if (path == kContext) REQUIRE(upe::IkRefiner::create(skel, {}, {}, {}, refiner).is_ok());
+    for (long k = 0; k < 200 && !done; ++k) {
+      upe::Status r;
+      bool threw = false;
+      upe::Mlp mlp;
+      upe::IkRefiner ref2;
+      upe::IkContext ikc;
+      upe::JointMap map;
+      upe_test::fail_allocations_after(k);
+      try {
+        if (path == kLoadMlp) r = upe::load_mlp(file, "mlp", mlp, convert);
+        if (path == kRefiner) r = upe::IkRefiner::create(skel, {}, {}, {}, ref2);
+        if (path == kContext) r = upe::IkContext::create(refiner, ikc);
+        if (path == kMap) r = upe::map_joints_by_name(named, {}, map);
+      } catch (...) {
+        threw = true;
+      }
+      upe_test::fail_allocations_after(-1);
+      REQUIRE_FALSE(threw);
+      if (r.code() == upe::ErrorCode::out_of_memory)
+        ++failures;
+      else if (path == kMap ? r.code() == upe::ErrorCode::unknown_joint : r.is_ok())
+        done = true;  // every allocation succeeded: the call's ordinary result
+      else
+        ++other;
+    }
+    CHECK(done);
+    CHECK(failures > 0);
+    CHECK(other == 0);
+  }
+}

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 #include <cstring>
 #include <new>
 
@@ -32,11 +33,13 @@ class AlignedBuffer {
   }
   ~AlignedBuffer() { release(); }
 
-  // Zero-filled; returns false when the allocation fails (no exception escapes).
+  // Zero-filled; returns false when the allocation fails or its size does not
+  // fit (more than PTRDIFF_MAX bytes once rounded up): no exception escapes.
   [[nodiscard]] bool allocate(std::size_t count) {
     release();
     if (count == 0) return true;
-    if (count > static_cast<std::size_t>(-1) / sizeof(T)) return false;
+    constexpr std::size_t kMaxBytes = static_cast<std::size_t>(PTRDIFF_MAX) - kAlignment;
+    if (count > kMaxBytes / sizeof(T)) return false;
     const std::size_t bytes = (count * sizeof(T) + kAlignment - 1) / kAlignment * kAlignment;
     void* p = ::operator new(bytes, std::align_val_t(kAlignment), std::nothrow);
     if (p == nullptr) return false;

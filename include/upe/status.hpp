@@ -4,6 +4,8 @@
 #include <cstdarg>
 #include <cstdio>
 #include <cstring>
+#include <new>
+#include <stdexcept>
 
 #if defined(__GNUC__) || defined(__clang__)
 #define UPE_PRINTF_FORMAT(fmt_index, args_index) __attribute__((format(printf, fmt_index, args_index)))
@@ -35,6 +37,7 @@ enum class ErrorCode : int {
   too_many_joints,
   unknown_joint,
   incompatible_model,  // a module trained against another core, wrong module kind
+  out_of_memory,       // an allocation at load / creation time failed (or its size overflowed)
 };
 
 [[nodiscard]] inline const char* error_code_name(ErrorCode c) {
@@ -81,6 +84,8 @@ enum class ErrorCode : int {
       return "unknown_joint";
     case ErrorCode::incompatible_model:
       return "incompatible_model";
+    case ErrorCode::out_of_memory:
+      return "out_of_memory";
   }
   return "unknown_error";
 }
@@ -117,6 +122,27 @@ class [[nodiscard]] Status {
   ErrorCode code_ = ErrorCode::ok;
   char message_[kMessageCapacity] = {};
 };
+
+namespace detail {
+// Load-time API boundary: runs `body` (which may grow std::vectors or strings)
+// and turns an allocation failure into ErrorCode::out_of_memory instead of an
+// exception. Without exceptions (-fno-exceptions) it just runs `body`.
+template <class F>
+[[nodiscard]] inline Status catch_allocation_failure(const char* where, F&& body) {
+#if defined(__cpp_exceptions) || defined(__EXCEPTIONS) || defined(_CPPUNWIND)
+  try {
+    return body();
+  } catch (const std::bad_alloc&) {
+    return Status::error(ErrorCode::out_of_memory, "%s: out of memory", where);
+  } catch (const std::length_error&) {
+    return Status::error(ErrorCode::out_of_memory, "%s: out of memory (a size exceeds what a container can hold)",
+                         where);
+  }
+#else
+  return body();
+#endif
+}
+}  // namespace detail
 
 }  // namespace upe
 

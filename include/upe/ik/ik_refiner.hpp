@@ -186,8 +186,37 @@ class IkRefiner {
  public:
   // weights: empty (every joint weight 1) or joint_count values >= 0 (0: no
   // target for that joint). limits: empty (none) or joint_count entries.
+  // out_of_memory when an allocation fails (no exception escapes).
   [[nodiscard]] static Status create(const Skeleton& skeleton, const IkSettings& settings, Span<const float> weights,
                                      Span<const IkJointLimit> limits, IkRefiner& out) {
+    return detail::catch_allocation_failure(
+        "IkRefiner::create", [&]() -> Status { return create_unguarded(skeleton, settings, weights, limits, out); });
+  }
+
+  [[nodiscard]] int joint_count() const { return static_cast<int>(parents_.size()); }
+  [[nodiscard]] const IkSettings& settings() const { return settings_; }
+
+  // targets: joint_count world positions (only joints with weight > 0 are
+  // read, they must be finite). local_rotations: joint_count, in: the warm
+  // start, out: the solution. root_translation: joint 0's translation, in/out
+  // (changed only with settings.solve_root_translation). result: optional.
+  [[nodiscard]] inline Status run(IkContext& ctx, Span<const glm::vec3> targets, Span<glm::quat> local_rotations,
+                                  glm::vec3& root_translation, IkResult* result = nullptr) const;
+
+  // Gradient of E with respect to local axis-angle increments (L_j -> L_j
+  // exp(omega_j)), joint_count entries, and with respect to the root
+  // translation. Writes E to *energy when non-null. No allocation.
+  [[nodiscard]] inline Status gradient(IkContext& ctx, Span<const glm::vec3> targets,
+                                       Span<const glm::quat> local_rotations, const glm::vec3& root_translation,
+                                       Span<glm::vec3> grad_local, glm::vec3* grad_root = nullptr,
+                                       float* energy = nullptr) const;
+
+ private:
+  friend class IkContext;
+
+  [[nodiscard]] static Status create_unguarded(const Skeleton& skeleton, const IkSettings& settings,
+                                               Span<const float> weights, Span<const IkJointLimit> limits,
+                                               IkRefiner& out) {
     UPE_TRY(validate_skeleton(skeleton));
     const std::size_t n = static_cast<std::size_t>(skeleton.joint_count());
     if (!weights.empty() && weights.size() != n)
@@ -241,27 +270,6 @@ class IkRefiner {
     return Status::ok();
   }
 
-  [[nodiscard]] int joint_count() const { return static_cast<int>(parents_.size()); }
-  [[nodiscard]] const IkSettings& settings() const { return settings_; }
-
-  // targets: joint_count world positions (only joints with weight > 0 are
-  // read, they must be finite). local_rotations: joint_count, in: the warm
-  // start, out: the solution. root_translation: joint 0's translation, in/out
-  // (changed only with settings.solve_root_translation). result: optional.
-  [[nodiscard]] inline Status run(IkContext& ctx, Span<const glm::vec3> targets, Span<glm::quat> local_rotations,
-                                  glm::vec3& root_translation, IkResult* result = nullptr) const;
-
-  // Gradient of E with respect to local axis-angle increments (L_j -> L_j
-  // exp(omega_j)), joint_count entries, and with respect to the root
-  // translation. Writes E to *energy when non-null. No allocation.
-  [[nodiscard]] inline Status gradient(IkContext& ctx, Span<const glm::vec3> targets,
-                                       Span<const glm::quat> local_rotations, const glm::vec3& root_translation,
-                                       Span<glm::vec3> grad_local, glm::vec3* grad_root = nullptr,
-                                       float* energy = nullptr) const;
-
- private:
-  friend class IkContext;
-
   inline void fk(const glm::quat* local, const glm::vec3& root, glm::quat* world, glm::vec3* pos) const;
   [[nodiscard]] inline float energy(const glm::vec3* pos, const glm::vec3* targets, float* max_err,
                                     float* sum_sq) const;
@@ -284,7 +292,16 @@ class IkRefiner {
 // 3x3 blocks of the Gauss-Newton elimination.
 class IkContext {
  public:
+  // out_of_memory when an allocation fails (no exception escapes).
   [[nodiscard]] static Status create(const IkRefiner& refiner, IkContext& out) {
+    return detail::catch_allocation_failure("IkContext::create",
+                                            [&]() -> Status { return create_unguarded(refiner, out); });
+  }
+  [[nodiscard]] std::size_t joint_count() const { return n_; }
+
+ private:
+  friend class IkRefiner;
+  [[nodiscard]] static Status create_unguarded(const IkRefiner& refiner, IkContext& out) {
     const std::size_t n = static_cast<std::size_t>(refiner.joint_count());
     if (n == 0) return Status::error(ErrorCode::invalid_argument, "IkContext: the refiner is empty (not created)");
     IkContext c;
@@ -309,10 +326,6 @@ class IkContext {
     out = std::move(c);
     return Status::ok();
   }
-  [[nodiscard]] std::size_t joint_count() const { return n_; }
-
- private:
-  friend class IkRefiner;
   std::size_t n_ = 0;
   std::vector<glm::quat> local_[2], world_[2];
   std::vector<glm::vec3> pos_[2];

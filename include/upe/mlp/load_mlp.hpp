@@ -74,29 +74,33 @@ inline void convert_weights(const void* src, WeightStorage from, WeightStorage t
 }
 }  // namespace detail
 
+// Errors: those of check_mlp_chain and Mlp::create; out_of_memory when an
+// allocation fails (no exception escapes).
 [[nodiscard]] inline Status load_mlp(const WeightsFile& file, std::string_view net, Mlp& out,
                                      const WeightLoadOptions& options = {}) {
-  MlpLayout layout;
-  UPE_TRY(check_mlp_chain(file, net, layout));
-  std::vector<DenseLayerSource> layers(layout.layers.size());
-  std::vector<std::vector<unsigned char>> converted(layout.layers.size());
-  for (std::size_t i = 0; i < layers.size(); ++i) {
-    const MlpLayerLayout& l = layout.layers[i];
-    DenseLayerSource& d = layers[i];
-    d.in = static_cast<int>(l.in);
-    d.out = static_cast<int>(l.out);
-    UPE_TRY(storage_of(l.weight->dtype, d.storage));
-    d.weights = l.weight->data;
-    d.bias = l.bias->data;
-    d.activation = l.activation;
-    if (options.convert && options.storage != d.storage) {
-      detail::convert_weights(d.weights, d.storage, options.storage, l.in * l.out, converted[i]);
-      d.storage = options.storage;
-      d.weights = converted[i].data();
+  return detail::catch_allocation_failure("load_mlp", [&]() -> Status {
+    MlpLayout layout;
+    UPE_TRY(check_mlp_chain(file, net, layout));
+    std::vector<DenseLayerSource> layers(layout.layers.size());
+    std::vector<std::vector<unsigned char>> converted(layout.layers.size());
+    for (std::size_t i = 0; i < layers.size(); ++i) {
+      const MlpLayerLayout& l = layout.layers[i];
+      DenseLayerSource& d = layers[i];
+      d.in = static_cast<int>(l.in);
+      d.out = static_cast<int>(l.out);
+      UPE_TRY(storage_of(l.weight->dtype, d.storage));
+      d.weights = l.weight->data;
+      d.bias = l.bias->data;
+      d.activation = l.activation;
+      if (options.convert && options.storage != d.storage) {
+        detail::convert_weights(d.weights, d.storage, options.storage, l.in * l.out, converted[i]);
+        d.storage = options.storage;
+        d.weights = converted[i].data();
+      }
     }
-  }
-  // Mlp::create packs (copies) the weights, so the converted buffers may go.
-  return Mlp::create(layers, out);
+    // Mlp::create packs (copies) the weights, so the converted buffers may go.
+    return Mlp::create(layers, out);
+  });
 }
 
 // The fixed-size variant: the file's shapes must be exactly Sizes...

@@ -93,7 +93,8 @@ class Mlp {
                             (l.bias != nullptr ? static_cast<std::size_t>(l.out) : 0u);
     }
     if (!m.packed_.allocate(weight_bytes) || !m.biases_.allocate(bias_floats))
-      return Status::error(ErrorCode::invalid_argument, "MLP: out of memory for %zu weight bytes", weight_bytes);
+      return Status::error(ErrorCode::out_of_memory, "MLP: out of memory for %zu weight bytes and %zu biases",
+                           weight_bytes, bias_floats);
     for (std::size_t i = 0; i < layers.size(); ++i) UPE_TRY(m.pack_layer(static_cast<int>(i), layers[i]));
     m.weight_bytes_ = weight_bytes;
     out = std::move(m);
@@ -259,7 +260,9 @@ class MlpContext {
     c.max_batch_ = max_batch;
     const std::size_t n = static_cast<std::size_t>(max_padded_width) * static_cast<std::size_t>(max_batch);
     if (!c.a_.allocate(n) || !c.b_.allocate(n) || !c.c_.allocate(n))
-      return Status::error(ErrorCode::invalid_argument, "MlpContext: out of memory");
+      return Status::error(ErrorCode::out_of_memory,
+                           "MlpContext: out of memory for 3 x %zu floats (width %d x batch %d)", n, max_padded_width,
+                           max_batch);
     out = std::move(c);
     return Status::ok();
   }

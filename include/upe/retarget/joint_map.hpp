@@ -235,13 +235,9 @@ struct Candidate {
 
 }  // namespace detail
 
-// Maps by the rules above, then applies `overrides`. Errors: those of
-// validate_skeleton (prefixed "map_joints_by_name: "), unknown_joint (an
-// override names an anchor or skeleton joint that does not exist, or required
-// joints are unmapped: the message lists them), invalid_argument (one skeleton
-// joint mapped to two anchor joints).
-[[nodiscard]] inline Status map_joints_by_name(const Skeleton& s, Span<const JointNameOverride> overrides,
-                                               JointMap& out) {
+namespace detail {
+[[nodiscard]] inline Status map_joints_by_name_unguarded(const Skeleton& s, Span<const JointNameOverride> overrides,
+                                                         JointMap& out) {
   using detail::find_key;
   // The ancestor walks below rely on parents before children (no cycles).
   if (const Status st = validate_skeleton(s); !st)
@@ -332,6 +328,18 @@ struct Candidate {
                          n_missing, missing.c_str());
   out = m;
   return Status::ok();
+}
+}  // namespace detail
+
+// Maps by the rules above, then applies `overrides`. Errors: those of
+// validate_skeleton (prefixed "map_joints_by_name: "), unknown_joint (an
+// override names an anchor or skeleton joint that does not exist, or required
+// joints are unmapped: the message lists them), invalid_argument (one skeleton
+// joint mapped to two anchor joints), out_of_memory (no exception escapes).
+[[nodiscard]] inline Status map_joints_by_name(const Skeleton& s, Span<const JointNameOverride> overrides,
+                                               JointMap& out) {
+  return detail::catch_allocation_failure(
+      "map_joints_by_name", [&]() -> Status { return detail::map_joints_by_name_unguarded(s, overrides, out); });
 }
 
 }  // namespace upe
