@@ -284,3 +284,90 @@ TEST_CASE("bug 5: running out of memory is out_of_memory, never invalid_argument
     CHECK(other == 0);
   }
 }
+
+namespace {
+
+struct FkOnStack {
+  const upe::Skeleton* skeleton = nullptr;
+  const std::vector<glm::quat>* rotations = nullptr;
+  std::vector<glm::vec3>* positions = nullptr;
+  upe::ErrorCode code = upe::ErrorCode::invalid_argument;
+  const unsigned char* entry = nullptr;  // the thread function's frame
+};
+
+void* fk_thread(void* arg) {
+  FkOnStack* job = static_cast<FkOnStack*>(arg);
+  job->entry = static_cast<const unsigned char*>(__builtin_frame_address(0));
+  upe::FkJob fk;
+  fk.skeleton = job->skeleton;
+  fk.local_rotations = *job->rotations;
+  fk.world_positions = *job->positions;
+  job->code = fk.run().code();
+  return nullptr;
+}
+
+// The deepest byte of a painted stack that was written (the stack grows down).
+__attribute__((no_sanitize_address)) std::size_t lowest_touched(const unsigned char* stack, std::size_t size) {
+  std::size_t i = 0;
+  while (i < size && stack[i] == 0xA5) ++i;
+  return i;
+}
+
+// Stack bytes one FK run uses on a thread of its own (from the thread function's frame down).
+std::size_t fk_stack_use(const upe::Skeleton& s, const std::vector<glm::quat>& q, std::vector<glm::vec3>& p) {
+  const std::size_t size = 512 * 1024;
+  unsigned char* stack = static_cast<unsigned char*>(std::aligned_alloc(4096, size));
+  REQUIRE(stack != nullptr);
+  std::memset(stack, 0xA5, size);
+  FkOnStack job;
+  job.skeleton = &s;
+  job.rotations = &q;
+  job.positions = &p;
+  pthread_attr_t attr;
+  REQUIRE(pthread_attr_init(&attr) == 0);
+  REQUIRE(pthread_attr_setstack(&attr, stack, size) == 0);
+  pthread_t thread;
+  REQUIRE(pthread_create(&thread, &attr, fk_thread, &job) == 0);
+  REQUIRE(pthread_join(thread, nullptr) == 0);
+  pthread_attr_destroy(&attr);
+  const std::size_t low = lowest_touched(stack, size);
+  const std::size_t entry = static_cast<std::size_t>(job.entry - stack);
+  std::free(stack);
+  CHECK(job.code == upe::ErrorCode::ok);
+  REQUIRE(entry > low);
+  return entry - low;
+}
+
+}  // namespace
+
+TEST_CASE("bug 6: FK of the largest skeleton fits a fibre's stack, same results as with world rotations kept") {
+  const int n = upe::Skeleton::kMaxJoints;
+  // A chain (deeper than the kept chain window), a heap-ordered binary tree
+  // (breadth-first: parents not on the current chain) and a humanoid-like
+  // depth-first tree with several roots.
+  for (int shape = 0; shape < 3; ++shape) {
+    CAPTURE(shape);
+    upe::Skeleton s;
+    for (int j = 0; j < n; ++j) {
+      const int parent = j == 0       ? -1
+                         : shape == 0 ? j - 1
+                         : shape == 1 ? (j - 1) / 2
+                                      : (j % 97 == 0 ? -1 : j - 1 - (j % 3 == 0));
+      s.add_joint("j" + std::to_string(j), parent,
+                  {0.01f * static_cast<float>(j % 5), 0.02f, 0.001f * static_cast<float>(j % 3)});
+    }
+    REQUIRE(upe::validate_skeleton(s).is_ok());
+    std::vector<glm::quat> q(static_cast<std::size_t>(n));
+    for (int j = 0; j < n; ++j)
+      q[static_cast<std::size_t>(j)] =
+          axis_angle(1.0f, 0.3f * static_cast<float>(j % 4), 0.5f, 0.05f * static_cast<float>(j % 11));
+    std::vector<glm::vec3> p(static_cast<std::size_t>(n)), p_kept(p.size());
+    std::vector<glm::quat> w_kept(p.size());
+    const std::size_t used = fk_stack_use(s, q, p);
+    MESSAGE("FK stack use (shape " << shape << "): " << used << " bytes");
+    CHECK(used < 8 * 1024);  // 16 KiB of rotations alone before the fix
+    upe::FkJob kept{&s, 1, q, {}, {}, p_kept, w_kept};
+    REQUIRE(kept.run().is_ok());
+    CHECK(std::memcmp(p.data(), p_kept.data(), sizeof(glm::vec3) * p.size()) == 0);
+  }
+}

@@ -1,7 +1,8 @@
 // Forward kinematics: local rotations + root translation -> world (model-space)
 // joint positions and rotations, in one linear pass over the depth-first joint
 // order. A job in the ozz style: fill the spans, call validate() once when the
-// buffers are set up, then run() every frame. No heap allocation.
+// buffers are set up, then run() every frame. No heap allocation; about 1.5 KiB
+// of stack for any skeleton (safe on job-system fibres).
 #pragma once
 
 #include <algorithm>
@@ -72,7 +73,7 @@ struct FkJob {
       const glm::quat* local_q = local_rotations.data() + base;
       const glm::vec3* local_t = local_translations.empty() ? rest_t : local_translations.data() + base;
       glm::vec3* out_p = world_positions.data() + base;
-      // World rotations of parents are needed even when the caller does not keep them.
+      // Without world_rotations, run_one keeps the parents' on a small stack.
       glm::quat* out_q = world_rotations.empty() ? nullptr : world_rotations.data() + base;
       UPE_TRY(run_one(n, parents, local_q, local_t, root_translations.empty() ? nullptr : &root_translations[b], out_p,
                       out_q));
@@ -81,10 +82,10 @@ struct FkJob {
   }
 
  private:
-  [[nodiscard]] static Status normalised(const glm::quat& q_in, int joint, glm::quat& out) {
+  // 0: ok, 1: non-finite, 2: zero. The one normalisation every path uses.
+  static int normalise(const glm::quat& q_in, glm::quat& out) {
     glm::quat q = q_in;
-    if (!is_finite(q))
-      return Status::error(ErrorCode::non_finite, "FkJob: local rotation of joint %d is non-finite", joint);
+    if (!is_finite(q)) return 1;
     float len2 = q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z;
     if (!std::isfinite(len2)) {
       // Finite but huge components: the squared length overflowed. Scale down first.
@@ -92,30 +93,112 @@ struct FkJob {
       q = q * (1.0f / m);
       len2 = q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z;
     }
-    if (!(len2 > 1e-12f))
-      return Status::error(ErrorCode::non_finite, "FkJob: local rotation of joint %d is zero", joint);
+    if (!(len2 > 1e-12f)) return 2;
     out = q * (1.0f / std::sqrt(len2));
+    return 0;
+  }
+
+  [[nodiscard]] static Status normalised(const glm::quat& q_in, int joint, glm::quat& out) {
+    const int r = normalise(q_in, out);
+    if (r == 1) return Status::error(ErrorCode::non_finite, "FkJob: local rotation of joint %d is non-finite", joint);
+    if (r == 2) return Status::error(ErrorCode::non_finite, "FkJob: local rotation of joint %d is zero", joint);
     return Status::ok();
   }
 
+  // Without a caller buffer for world rotations, the pass keeps those of the
+  // current chain (the path from a root to the last joint, at most kChain
+  // deep): in depth-first order a joint's parent is on it, so FK stays one
+  // linear pass with about 1.3 KiB of stack (job-system fibres may have 16 KiB
+  // in all). A parent that is not there (a chain deeper than kChain, or joints
+  // in an order that is not depth-first: validation asks only for parents
+  // before children) is recomputed from its root by the same products.
+  static constexpr int kChain = 64;  // a power of two
+  struct Chain {
+    glm::quat rotation[kChain];
+    int joint[kChain];
+    int start = 0, count = 0;
+    // Pops down to `p`; false when `p` is not on the chain (it is then empty).
+    bool find(int p, glm::quat& out) {
+      while (count > 0) {
+        const int top = (start + count - 1) & (kChain - 1);
+        if (joint[top] == p) {
+          out = rotation[top];
+          return true;
+        }
+        --count;
+      }
+      return false;
+    }
+    void push(int j, const glm::quat& w) {
+      if (count == kChain) {  // drop the oldest ancestor
+        start = (start + 1) & (kChain - 1);
+        --count;
+      }
+      const int at = (start + count) & (kChain - 1);
+      joint[at] = j;
+      rotation[at] = w;
+      ++count;
+    }
+  };
+
+  // World rotation of joint `a` (an earlier joint of this pass, so its chain's
+  // rotations normalise), folded from its root exactly as the pass does:
+  // W_root = q_root, W_c = W_parent * q_c. Chunks of kChain ancestors.
+  static glm::quat world_rotation_of(int a, const int* parents, const glm::quat* local_q) {
+    int depth = 0;
+    for (int x = parents[a]; x >= 0; x = parents[x]) ++depth;
+    int ids[kChain];
+    glm::quat w(1, 0, 0, 0);
+    for (int done = 0; done <= depth;) {
+      const int chunk = std::min(kChain, depth + 1 - done);
+      int x = a;  // the ancestor at depth done + chunk - 1
+      for (int k = 0; k < depth - (done + chunk - 1); ++k) x = parents[x];
+      for (int i = chunk - 1; i >= 0; --i) {
+        ids[i] = x;
+        x = parents[x];
+      }
+      for (int i = 0; i < chunk; ++i) {
+        glm::quat q(1, 0, 0, 0);
+        static_cast<void>(normalise(local_q[ids[i]], q));
+        w = done + i == 0 ? q : w * q;
+      }
+      done += chunk;
+    }
+    return w;
+  }
+
   [[nodiscard]] static Status run_one(int n, const int* parents, const glm::quat* local_q, const glm::vec3* local_t,
-                                      const glm::vec3* root_t, glm::vec3* out_p, glm::quat* out_q_or_null) {
-    // Without a caller buffer for rotations, keep them in a fixed stack array:
-    // world rotations of parents are always needed (Skeleton::kMaxJoints bounds n).
-    glm::quat stack_q[Skeleton::kMaxJoints];
-    glm::quat* out_q = out_q_or_null != nullptr ? out_q_or_null : stack_q;
+                                      const glm::vec3* root_t, glm::vec3* out_p, glm::quat* out_q) {
+    Chain chain;  // used only when out_q is null
     for (int j = 0; j < n; ++j) {
       glm::quat q;
       UPE_TRY(normalised(local_q[j], j, q));
       glm::vec3 t = (j == 0 && root_t != nullptr) ? *root_t : local_t[j];
       if (!is_finite(t)) return Status::error(ErrorCode::non_finite, "FkJob: translation of joint %d is non-finite", j);
       const int p = parents[j];
+      if (p >= j)  // cheap, and it keeps an unvalidated skeleton from looping or reading ahead
+        return Status::error(ErrorCode::bad_skeleton, "FkJob: joint %d has parent %d (validate the skeleton first)", j,
+                             p);
+      glm::quat w;
       if (p < 0) {
-        out_q[j] = q;
+        w = q;
         out_p[j] = t;
       } else {
-        out_q[j] = out_q[p] * q;
-        out_p[j] = out_p[p] + out_q[p] * t;
+        glm::quat wp;
+        if (out_q != nullptr) {
+          wp = out_q[p];
+        } else if (!chain.find(p, wp)) {
+          wp = world_rotation_of(p, parents, local_q);
+          chain.push(p, wp);
+        }
+        w = wp * q;
+        out_p[j] = out_p[p] + wp * t;
+      }
+      if (out_q != nullptr) {
+        out_q[j] = w;
+      } else {
+        if (p < 0) chain.count = 0;
+        chain.push(j, w);
       }
     }
     return Status::ok();
