@@ -371,3 +371,38 @@ TEST_CASE("bug 6: FK of the largest skeleton fits a fibre's stack, same results 
     CHECK(std::memcmp(p.data(), p_kept.data(), sizeof(glm::vec3) * p.size()) == 0);
   }
 }
+
+TEST_CASE("bug 7: Status: success leaves the message buffer alone, errors keep their messages") {
+  // ok() writes the code only (zero-filled 256 bytes before the fix).
+  alignas(upe::Status) unsigned char raw[sizeof(upe::Status)];
+  volatile unsigned char* v = raw;
+  for (std::size_t i = 0; i < sizeof(raw); ++i) v[i] = 0xA5;
+  upe::Status* s = new (raw) upe::Status(upe::Status::ok());
+  std::size_t changed = 0;
+  for (std::size_t i = 0; i < sizeof(raw); ++i) changed += v[i] != 0xA5;
+  CHECK(changed <= sizeof(upe::ErrorCode));
+  CHECK(s->is_ok());
+  CHECK(std::string(s->message()) == "ok");
+  s->~Status();
+  // Messages: formatted, copied, propagated, cut at the capacity.
+  const upe::Status e = upe::Status::error(upe::ErrorCode::bad_skeleton, "joint %d ('%s') is %s", 3, "Hips", "bad");
+  CHECK(!e);
+  CHECK(std::string(e.message()) == "joint 3 ('Hips') is bad");
+  upe::Status copy = e;
+  CHECK(copy.code() == upe::ErrorCode::bad_skeleton);
+  CHECK(std::string(copy.message()) == "joint 3 ('Hips') is bad");
+  copy = upe::Status::ok();
+  CHECK(std::string(copy.message()) == "ok");
+  auto fails = []() -> upe::Status {
+    UPE_TRY(upe::Status::ok());
+    UPE_TRY(upe::Status::error(upe::ErrorCode::truncated, "%s", ""));
+    return upe::Status::error(upe::ErrorCode::io_error, "not reached");
+  };
+  const upe::Status f = fails();
+  CHECK(f.code() == upe::ErrorCode::truncated);
+  CHECK(std::string(f.message()).empty());
+  const std::string longer(1000, 'x');
+  const upe::Status cut = upe::Status::error(upe::ErrorCode::parse_error, "%s", longer.c_str());
+  CHECK(std::string(cut.message()) == std::string(upe::Status::kMessageCapacity - 1, 'x'));
+  CHECK(std::string(upe::error_code_name(upe::ErrorCode::out_of_memory)) == "out_of_memory");
+}

@@ -92,20 +92,24 @@ enum class ErrorCode : int {
 
 // A result code plus a human-readable message in a fixed buffer, so that
 // building an error never allocates (it may be produced on the per-frame path).
+// Success is cheap: ok() sets only the code; the message buffer is written only
+// by error() and read only when the code is not ok.
 class [[nodiscard]] Status {
  public:
   // Room for the longest message upe builds (the joint-map error naming all 15
   // required anchor joints, ~225 characters); longer ones are cut, never overflow.
   static constexpr int kMessageCapacity = 256;
 
-  Status() = default;
+  // The message buffer is deliberately left uninitialised (see above).
+  Status() noexcept {}  // NOLINT(cppcoreguidelines-pro-type-member-init)
 
-  [[nodiscard]] static Status ok() { return Status(); }
+  [[nodiscard]] static Status ok() noexcept { return Status(); }
 
   // printf-style message; the format attribute lets the compiler check arguments.
   [[nodiscard]] static Status error(ErrorCode code, const char* fmt, ...) UPE_PRINTF_FORMAT(2, 3) {
     Status s;
     s.code_ = code;
+    s.message_[0] = '\0';  // in case vsnprintf fails
     va_list args;
     va_start(args, fmt);
     std::vsnprintf(s.message_, sizeof(s.message_), fmt, args);
@@ -116,11 +120,12 @@ class [[nodiscard]] Status {
   [[nodiscard]] bool is_ok() const { return code_ == ErrorCode::ok; }
   explicit operator bool() const { return is_ok(); }
   [[nodiscard]] ErrorCode code() const { return code_; }
+  // "ok" for success, else the error's message.
   [[nodiscard]] const char* message() const { return code_ == ErrorCode::ok ? "ok" : message_; }
 
  private:
   ErrorCode code_ = ErrorCode::ok;
-  char message_[kMessageCapacity] = {};
+  char message_[kMessageCapacity];  // valid only when code_ != ok
 };
 
 namespace detail {
