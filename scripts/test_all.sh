@@ -36,7 +36,7 @@ build_and_test aarch64-neon -DCMAKE_TOOLCHAIN_FILE=cmake/aarch64-linux-gnu.cmake
 stage "fuzzing: libFuzzer + ASan + UBSan, ${UPE_FUZZ_SECONDS:-60} s per harness"
 cmake -S . -B build-ci/fuzz -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo -DUPE_BUILD_FUZZERS=ON \
   -DUPE_BUILD_TESTS=OFF -DUPE_BUILD_BENCHMARKS=OFF -DUPE_BUILD_EXAMPLES=OFF >/dev/null
-cmake --build build-ci/fuzz -j"$jobs" --target fuzz_weights fuzz_bvh fuzz_asf_amc
+cmake --build build-ci/fuzz -j"$jobs" --target fuzz_weights fuzz_bvh fuzz_asf_amc fuzz_skeleton
 # Seeds are the test fixtures; an ASF/AMC seed is "ASF \0 AMC" (see fuzz/fuzz_asf_amc.cpp).
 mkdir -p build-ci/fuzz/seeds-asf_amc
 for pair in "01.asf 01_01_f600-618.amc" "131-dance.asf 131_04-dance_f100-119.amc"; do
@@ -44,8 +44,8 @@ for pair in "01.asf 01_01_f600-618.amc" "131-dance.asf 131_04-dance_f100-119.amc
   { cat "tests/data/asf_amc/$1"; printf '\0'; cat "tests/data/asf_amc/$2"; } >"build-ci/fuzz/seeds-asf_amc/$1.seed"
 done
 declare -A seeds=([weights]="$root/tests/data/weights" [bvh]="$root/tests/data/bvh"
-                  [asf_amc]="$root/build-ci/fuzz/seeds-asf_amc")
-for harness in weights bvh asf_amc; do
+                  [asf_amc]="$root/build-ci/fuzz/seeds-asf_amc" [skeleton]="$root/fuzz/seeds/skeleton")
+for harness in weights bvh asf_amc skeleton; do
   # New inputs go to a scratch folder; seeds and regressions are only read.
   # A crash leaves crash-* in build-ci/fuzz and fails here: add it to fuzz/regressions/$harness.
   dirs=("${seeds[$harness]}")
