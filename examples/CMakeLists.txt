@@ -12,6 +12,12 @@ if(UPE_BUILD_TESTS)
                                     ${PROJECT_SOURCE_DIR}/tests/data/weights/mlp_f32.upew)
 endif()
 
+# upe-inspect: the conventions read from a motion file, as JSON (the reader parity test compares it with Python).
+add_executable(upe_inspect upe_inspect.cpp)
+target_link_libraries(upe_inspect PRIVATE upe::upe)
+set_target_properties(upe_inspect PROPERTIES OUTPUT_NAME upe-inspect)
+upe_internal_target(upe_inspect)
+
 # Retargeting (issue 4): upe-retarget and upe-eval.
 # glTF targets/outputs need tinygltf (Debian libtinygltf-dev: header + shared library); the skin reader
 # is tests/gltf_skeleton.hpp (shared with the tests). Without it upe-retarget handles BVH only.

@@ -2,46 +2,15 @@
 // the readers share: which axis is up, which way the character faces, and
 // which length unit the file uses.
 //
-// Output convention (see rotation.hpp): metres, right-handed, Y up, the
-// character faces +Z, +X is the character's left.
-//
-// Convention inference works on the rest skeleton in file units: joint
-// positions are the sums of the rest offsets (all rest rotations identity, as
-// in BVH and in ASF's world-aligned bone frames). The heuristics:
-//
-//  * Up axis. Start at the root and follow single-child links down to the
-//    first joint with two or more children (the pelvis). Its largest child
-//    subtree (most joints) is the upper body: spine, arms, head; the others
-//    are the legs. Up is the file axis (+-X/Y/Z) closest to
-//    centroid(upper body joints) - centroid(other subtrees' joints). Arms in a
-//    T-pose are symmetric, so they do not pull the centroid sideways. When
-//    there is no branching joint or the vector is ~0, up is +Y.
-//  * Facing. Mirror-named joint pairs give the character's left: "Left..." vs
-//    "Right..." anywhere in the name (any case), a first letter l/L vs r/R
-//    ("LHipJoint"/"RHipJoint", "lThigh"/"rThigh", ASF "lfemur"/"rfemur"), or a
-//    "_l"/"_r" (".l", "-l", " l") suffix. A pair counts only when both names
-//    exist, so "lowerback" is not taken for a left joint. left = sum over
-//    pairs of (left position - right position), projected on the horizontal
-//    plane and snapped to the closest file axis; forward = left x up. Without
-//    pairs, the toes give forward: for the two lowest leaf joints, the
-//    horizontal vector from the closest ancestor that is at least 2% of the
-//    body height away horizontally. Without either, forward is the axis that
-//    maps to +Z under the up rotation alone (i.e. +Z for a Y-up file).
-//  * Units (BVH carries none). height = extent of the rest skeleton along up
-//    (end sites included), pelvis = height of the first branching joint above
-//    the lowest point. The first unit of metres, centimetres, millimetres,
-//    inches and CMU units (1/0.45 inch = 0.056444 m) for which the height is
-//    in [1.25, 2.25] m and the pelvis in [0.65, 1.15] m wins. These height
-//    windows do not overlap, and the pelvis check rejects skeletons whose
-//    height fits a unit only by chance. Otherwise ("normalised") the skeleton
-//    is scaled to a height of 1.7 m. Callers can always give the scale.
-//
-// The axis change is a proper rotation M (a signed permutation, det +1), never
-// a mirror: offsets and translations become scale * M * v, rotations become
-// M * R * M^T (quaternion qm * q * conj(qm)), so world positions of any pose
-// become scale * M * p, exactly.
+// Output convention (see rotation.hpp): metres, right-handed, Y up.
+// The inference rule reads the clip's animated world joints, not its rest
+// pose; it is written down in docs/CONVENTIONS.md and implemented identically
+// in training/upe_train/conventions.py. Readers parse a file once in its own
+// units and axes, sample it (sample_clip), resolve the conventions (resolve)
+// and parse again with every value explicit.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <string>
@@ -113,14 +82,36 @@ struct RawSkeleton {
   std::vector<char> is_end_site;  // 1 for BVH End Site / ASF bone end
 };
 
+// World joint positions of a few frames of a clip, in file units and axes,
+// End Sites included: what the inference reads (docs/CONVENTIONS.md).
+struct Samples {
+  int joint_count = 0;
+  std::vector<int> frames;            // the frame of each sample; -1 for the rest pose
+  std::vector<glm::dvec3> positions;  // sample-major: sample k joint j at k * joint_count + j
+  [[nodiscard]] std::size_t count() const { return frames.size(); }
+  [[nodiscard]] const glm::dvec3& at(std::size_t k, std::size_t j) const {
+    return positions[k * static_cast<std::size_t>(joint_count) + j];
+  }
+};
+
 struct Resolved {
   double scale = 1.0;  // metres per file unit
   const char* unit_name = "metres";
   Axis source_up = Axis::pos_y;
-  Axis source_forward = Axis::pos_z;
-  glm::dmat3 m{1.0};           // target = m * source (proper rotation)
-  glm::dquat qm{1, 0, 0, 0};   // the same rotation as a quaternion
-  double source_height = 0.0;  // rest extent along up, file units
+  Axis source_forward = Axis::pos_z;  // the file axis that became +Z
+  glm::dmat3 m{1.0};                  // target = m * source (proper rotation)
+  glm::dquat qm{1, 0, 0, 0};          // the same rotation as a quaternion
+  double source_height = 0.0;         // lower median over samples of the extent along up, file units
+  double standing_height = 0.0;       // upper decile of the same (the unit test), file units
+  // What the inference saw, for --verbose and upe-inspect.
+  Axis facing = Axis::infer;    // the character's facing at the first sample, file axes; infer = unknown
+  const char* facing_cue = "";  // "mirror-named pairs", "toes", "no cue"
+  int pelvis = -1;              // the first branching joint, -1 when there is none
+  int sample_count = 0;         // frames sampled (1 for the rest pose)
+  int up_votes = 0;             // samples that voted for source_up (0 when up was given)
+  int votes = 0;                // samples that voted at all
+  double pelvis_height = -1.0;  // lower median of the pelvis above the lowest joint, file units
+  bool up_given = false, forward_given = false;
 };
 
 [[nodiscard]] inline glm::dvec3 axis_vector(Axis a) {
@@ -152,34 +143,76 @@ struct Resolved {
   return v.z > 0 ? Axis::pos_z : Axis::neg_z;
 }
 
-[[nodiscard]] inline std::vector<glm::dvec3> rest_positions(const RawSkeleton& s) {
-  std::vector<glm::dvec3> p(s.offsets.size());
-  for (std::size_t j = 0; j < p.size(); ++j) {
-    const int parent = s.parents[j];
-    p[j] = parent >= 0 ? p[static_cast<std::size_t>(parent)] + s.offsets[j] : s.offsets[j];
-  }
-  return p;
+// The frames the inference samples: 0, s, 2s, ... < F with s = ceil(F / 64).
+[[nodiscard]] inline std::vector<int> sample_frames(int frame_count) {
+  std::vector<int> frames;
+  if (frame_count <= 0) return frames;
+  const int step = (frame_count + 63) / 64;
+  for (int f = 0; f < frame_count; f += step) frames.push_back(f);
+  return frames;
 }
 
-[[nodiscard]] inline std::vector<int> child_counts(const RawSkeleton& s) {
-  std::vector<int> c(s.parents.size(), 0);
-  for (const int p : s.parents)
+// World positions of the sampled frames (or the rest pose for a clip with no
+// frames) of a clip read in file units and axes: one FK pass per sample, in
+// double precision. Motion rotations are full local rotations; a joint's
+// translation is its per-frame local translation when the clip has them, the
+// root's track for joint 0, otherwise its rest translation.
+[[nodiscard]] inline Status sample_clip(const Skeleton& s, const Motion& m, Samples& out) {
+  out = Samples{};
+  const std::size_t n = s.parents.size();
+  if (n == 0) return Status::error(ErrorCode::bad_skeleton, "skeleton has no joints");
+  out.joint_count = static_cast<int>(n);
+  out.frames = sample_frames(m.frame_count);
+  const bool rest = out.frames.empty();
+  if (rest) out.frames.push_back(-1);
+  out.positions.resize(out.frames.size() * n);
+  std::vector<glm::dquat> world(n);
+  for (std::size_t k = 0; k < out.frames.size(); ++k) {
+    const int f = out.frames[k];
+    const std::size_t base = rest ? 0 : static_cast<std::size_t>(f) * n;
+    glm::dvec3* pos = out.positions.data() + k * n;
+    for (std::size_t j = 0; j < n; ++j) {
+      const glm::dquat r = rest ? glm::dquat(s.rest_rotations[j]) : glm::dquat(m.local_rotations[base + j]);
+      glm::dvec3 t = glm::dvec3(s.rest_translations[j]);
+      if (!rest && !m.local_translations.empty())
+        t = glm::dvec3(m.local_translations[base + j]);
+      else if (!rest && j == 0)
+        t = glm::dvec3(m.root_translations[static_cast<std::size_t>(f)]);
+      const int p = s.parents[j];
+      if (p < 0) {
+        world[j] = r;
+        pos[j] = t;
+      } else {
+        world[j] = world[static_cast<std::size_t>(p)] * r;
+        pos[j] = pos[static_cast<std::size_t>(p)] + world[static_cast<std::size_t>(p)] * t;
+      }
+      if (!std::isfinite(pos[j].x) || !std::isfinite(pos[j].y) || !std::isfinite(pos[j].z))
+        return Status::error(ErrorCode::non_finite, "frame %d: joint '%s' has a non-finite position", f,
+                             s.names[j].c_str());
+    }
+  }
+  return Status::ok();
+}
+
+[[nodiscard]] inline std::vector<int> child_counts(const std::vector<int>& parents) {
+  std::vector<int> c(parents.size(), 0);
+  for (const int p : parents)
     if (p >= 0) ++c[static_cast<std::size_t>(p)];
   return c;
 }
 
 // First joint with >= 2 children reached from the root through single-child
 // links; -1 when there is none.
-[[nodiscard]] inline int find_pelvis(const RawSkeleton& s) {
-  const std::vector<int> children = child_counts(s);
-  const int n = static_cast<int>(s.parents.size());
+[[nodiscard]] inline int find_pelvis(const std::vector<int>& parents) {
+  const std::vector<int> children = child_counts(parents);
+  const int n = static_cast<int>(parents.size());
   int j = 0;
   while (j < n) {
     if (children[static_cast<std::size_t>(j)] >= 2) return j;
     if (children[static_cast<std::size_t>(j)] == 0) return -1;
     int next = -1;  // the only child
     for (int k = j + 1; k < n; ++k)
-      if (s.parents[static_cast<std::size_t>(k)] == j) {
+      if (parents[static_cast<std::size_t>(k)] == j) {
         next = k;
         break;
       }
@@ -189,16 +222,18 @@ struct Resolved {
   return -1;
 }
 
-[[nodiscard]] inline Axis infer_up(const RawSkeleton& s, const std::vector<glm::dvec3>& pos) {
-  const int pelvis = find_pelvis(s);
-  if (pelvis < 0) return Axis::pos_y;
-  const std::size_t n = s.parents.size();
+// Per joint: 1 in the pelvis's largest child subtree (the upper body), 2 in
+// its other subtrees, 0 elsewhere (the pelvis and joints above it).
+[[nodiscard]] inline std::vector<int> body_parts(const std::vector<int>& parents, int pelvis) {
+  const std::size_t n = parents.size();
+  std::vector<int> part(n, 0);
+  if (pelvis < 0) return part;
   // top[j]: the pelvis child whose subtree holds j (-1 outside the pelvis).
   // Depth-first order means one forward pass suffices.
   std::vector<int> top(n, -1);
   std::vector<int> size(n, 0);
   for (std::size_t j = static_cast<std::size_t>(pelvis) + 1; j < n; ++j) {
-    const int p = s.parents[j];
+    const int p = parents[j];
     if (p == pelvis)
       top[j] = static_cast<int>(j);
     else if (p >= 0)
@@ -209,24 +244,12 @@ struct Resolved {
   for (std::size_t j = 0; j < n; ++j)
     if (top[j] == static_cast<int>(j) && (upper < 0 || size[j] > size[static_cast<std::size_t>(upper)]))
       upper = static_cast<int>(j);
-  glm::dvec3 sum_upper(0.0), sum_other(0.0);
-  int n_upper = 0, n_other = 0;
-  for (std::size_t j = 0; j < n; ++j) {
-    if (top[j] < 0) continue;
-    if (top[j] == upper) {
-      sum_upper += pos[j];
-      ++n_upper;
-    } else {
-      sum_other += pos[j];
-      ++n_other;
-    }
-  }
-  if (n_upper == 0 || n_other == 0) return Axis::pos_y;
-  const Axis a = snap_to_axis(sum_upper / double(n_upper) - sum_other / double(n_other));
-  return a == Axis::infer ? Axis::pos_y : a;
+  for (std::size_t j = 0; j < n; ++j)
+    if (top[j] >= 0) part[j] = top[j] == upper ? 1 : 2;
+  return part;
 }
 
-// Name of the mirror joint under one of the rules in the header comment;
+// Name of the mirror joint under one of the rules in docs/CONVENTIONS.md;
 // side +1 = this name is a left one, -1 = right. Empty when no rule applies.
 inline void mirror_candidates(std::string_view name, std::string out[3], int side[3]) {
   for (int i = 0; i < 3; ++i) {
@@ -274,9 +297,9 @@ inline void mirror_candidates(std::string_view name, std::string out[3], int sid
   }
 }
 
-[[nodiscard]] inline int find_name(const RawSkeleton& s, std::string_view name) {
-  for (std::size_t i = 0; i < s.names.size(); ++i)
-    if (s.names[i] == name) return static_cast<int>(i);
+[[nodiscard]] inline int find_name(const std::vector<std::string>& names, std::string_view name) {
+  for (std::size_t i = 0; i < names.size(); ++i)
+    if (names[i] == name) return static_cast<int>(i);
   return -1;
 }
 
@@ -285,16 +308,16 @@ inline void mirror_candidates(std::string_view name, std::string out[3], int sid
 }
 
 // Sum of (left - right) over mirror-named pairs, horizontal part.
-[[nodiscard]] inline glm::dvec3 left_from_names(const RawSkeleton& s, const std::vector<glm::dvec3>& pos,
+[[nodiscard]] inline glm::dvec3 left_from_names(const std::vector<std::string>& names, const glm::dvec3* pos,
                                                 const glm::dvec3& up) {
   glm::dvec3 left(0.0);
   std::string cand[3];
   int side[3];
-  for (std::size_t i = 0; i < s.names.size(); ++i) {
-    mirror_candidates(s.names[i], cand, side);
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    mirror_candidates(names[i], cand, side);
     for (int r = 0; r < 3; ++r) {
       if (side[r] == 0) continue;
-      const int k = find_name(s, cand[r]);
+      const int k = find_name(names, cand[r]);
       if (k < 0 || k == static_cast<int>(i)) continue;
       left += double(side[r]) * (pos[i] - pos[static_cast<std::size_t>(k)]);
       break;
@@ -303,12 +326,13 @@ inline void mirror_candidates(std::string_view name, std::string out[3], int sid
   return horizontal(left, up);
 }
 
-// Forward from the feet: toes point forward (see header comment).
-[[nodiscard]] inline glm::dvec3 forward_from_toes(const RawSkeleton& s, const std::vector<glm::dvec3>& pos,
+// Forward from the feet: for the two lowest leaves, the horizontal vector from
+// the closest ancestor at least 2% of the height away horizontally.
+[[nodiscard]] inline glm::dvec3 forward_from_toes(const std::vector<int>& parents, const glm::dvec3* pos,
                                                   const glm::dvec3& up, double height) {
-  const std::vector<int> children = child_counts(s);
+  const std::vector<int> children = child_counts(parents);
   int lowest[2] = {-1, -1};
-  for (std::size_t j = 0; j < s.parents.size(); ++j) {
+  for (std::size_t j = 0; j < parents.size(); ++j) {
     if (children[j] != 0) continue;
     const double h = glm::dot(pos[j], up);
     const int jj = static_cast<int>(j);
@@ -323,7 +347,7 @@ inline void mirror_candidates(std::string_view name, std::string out[3], int sid
   for (const int leaf : lowest) {
     if (leaf < 0) continue;
     const glm::dvec3 tip = pos[static_cast<std::size_t>(leaf)];
-    for (int a = s.parents[static_cast<std::size_t>(leaf)]; a >= 0; a = s.parents[static_cast<std::size_t>(a)]) {
+    for (int a = parents[static_cast<std::size_t>(leaf)]; a >= 0; a = parents[static_cast<std::size_t>(a)]) {
       const glm::dvec3 d = horizontal(tip - pos[static_cast<std::size_t>(a)], up);
       if (glm::length(d) >= 0.02 * height) {
         fwd += d;
@@ -349,15 +373,26 @@ inline void mirror_candidates(std::string_view name, std::string out[3], int sid
   return m;
 }
 
-[[nodiscard]] inline double extent_along(const std::vector<glm::dvec3>& pos, const glm::dvec3& up, double& lowest) {
-  double lo = 0.0, hi = 0.0;
-  for (std::size_t j = 0; j < pos.size(); ++j) {
-    const double h = glm::dot(pos[j], up);
-    if (j == 0 || h < lo) lo = h;
-    if (j == 0 || h > hi) hi = h;
+// The file axis that becomes +Z under the smallest rotation taking `up` to +Y.
+[[nodiscard]] inline Axis minimal_forward(Axis up) {
+  switch (up) {
+    case Axis::pos_z:
+      return Axis::neg_y;
+    case Axis::neg_z:
+      return Axis::pos_y;
+    default:
+      return Axis::pos_z;
   }
-  lowest = lo;
-  return hi - lo;
+}
+
+// The element at index (n - 1) * num / den of the sorted values (no
+// interpolation, so C++ and Python agree exactly): 1/2 is the lower median,
+// 9/10 the upper decile.
+[[nodiscard]] inline double order_statistic(std::vector<double> v, std::size_t num, std::size_t den) {
+  if (v.empty()) return 0.0;
+  const std::size_t k = (v.size() - 1) * num / den;
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+  return v[k];
 }
 
 struct UnitCandidate {
@@ -365,49 +400,130 @@ struct UnitCandidate {
   const char* name;
 };
 
-// See the header comment for the rule. `pelvis_height` < 0 means unknown.
+// See docs/CONVENTIONS.md: `height` and `pelvis_height` are upper deciles
+// over the samples (standing, not crouching); `pelvis_height` < 0 means unknown.
 [[nodiscard]] inline UnitCandidate infer_unit(double height, double pelvis_height) {
   static constexpr UnitCandidate kUnits[] = {
       {1.0, "metres"}, {0.01, "centimetres"}, {0.001, "millimetres"}, {0.0254, "inches"}, {0.0254 / 0.45, "cmu_units"}};
-  if (!(height > 1e-9) || !std::isfinite(height)) return {1.0, "metres (degenerate skeleton)"};
   for (const UnitCandidate& u : kUnits) {
     const double h = height * u.metres_per_unit;
     const double p = pelvis_height * u.metres_per_unit;
-    if (h < 1.25 || h > 2.25) continue;
-    if (pelvis_height >= 0.0 && (p < 0.65 || p > 1.15)) continue;
+    if (h < 1.25 || h > 2.6) continue;
+    if (pelvis_height >= 0.0 && (p < 0.55 || p > 1.15)) continue;
     return u;
   }
-  return {1.7 / height, "normalised"};
+  return {0.0, "normalised"};  // the caller scales the median height to 1.7 m
 }
 
-// Works out (or takes from the caller) up, forward and scale. `explicit_scale`
-// > 0 overrides the unit inference; `file_scale` > 0 is a unit the format
-// itself states (ASF :units) and is used before inference.
-[[nodiscard]] inline Status resolve(const RawSkeleton& s, double explicit_scale, double file_scale,
+// Up by a vote over the samples (docs/CONVENTIONS.md); errors say why not.
+[[nodiscard]] inline Status infer_up(const std::vector<int>& parents, const Samples& samples, int pelvis,
+                                     Resolved& out) {
+  if (pelvis < 0)
+    return Status::error(ErrorCode::bad_skeleton,
+                         "cannot infer the up axis: no joint has two or more children (a single chain is not a "
+                         "human); give the up axis");
+  const std::vector<int> part = body_parts(parents, pelvis);
+  static constexpr Axis kOrder[6] = {Axis::pos_x, Axis::neg_x, Axis::pos_y, Axis::neg_y, Axis::pos_z, Axis::neg_z};
+  int count[6] = {0, 0, 0, 0, 0, 0};
+  int votes = 0;
+  for (std::size_t k = 0; k < samples.count(); ++k) {
+    glm::dvec3 upper(0.0), other(0.0);
+    int nu = 0, no = 0;
+    for (std::size_t j = 0; j < part.size(); ++j) {
+      if (part[j] == 1) {
+        upper += samples.at(k, j);
+        ++nu;
+      } else if (part[j] == 2) {
+        other += samples.at(k, j);
+        ++no;
+      }
+    }
+    if (nu == 0 || no == 0) break;
+    const Axis a = snap_to_axis(upper / double(nu) - other / double(no));
+    if (a == Axis::infer) continue;
+    ++votes;
+    for (int i = 0; i < 6; ++i)
+      if (kOrder[i] == a) ++count[i];
+  }
+  if (votes == 0)
+    return Status::error(ErrorCode::bad_skeleton,
+                         "cannot infer the up axis: the upper body and the legs are at the same point in every sampled "
+                         "frame; give the up axis");
+  int best = 0, second = -1;
+  for (int i = 1; i < 6; ++i)
+    if (count[i] > count[best]) best = i;
+  for (int i = 0; i < 6; ++i)
+    if (i != best && (second < 0 || count[i] > count[second])) second = i;
+  out.source_up = kOrder[best];
+  out.up_votes = count[best];
+  out.votes = votes;
+  if (10 * count[best] < 6 * votes)
+    return Status::error(ErrorCode::bad_skeleton,
+                         "up axis ambiguous: %s in %d%% and %s in %d%% of %d sampled frames (the figure is not upright "
+                         "in most frames); give the up axis",
+                         axis_name(kOrder[best]), 100 * count[best] / votes, axis_name(kOrder[second]),
+                         100 * count[second] / votes, votes);
+  return Status::ok();
+}
+
+// Works out (or takes from the caller) up, the axis change and the scale from
+// the samples (docs/CONVENTIONS.md). `explicit_scale` > 0 overrides the unit
+// inference; `file_scale` > 0 is a unit the format itself states (ASF :units).
+[[nodiscard]] inline Status resolve(const std::vector<std::string>& names, const std::vector<int>& parents,
+                                    const Samples& samples, double explicit_scale, double file_scale,
                                     const char* file_unit_name, Axis up, Axis forward, Resolved& out) {
-  if (s.parents.empty()) return Status::error(ErrorCode::bad_skeleton, "skeleton has no joints");
+  out = Resolved{};
+  const std::size_t n = parents.size();
+  if (n == 0) return Status::error(ErrorCode::bad_skeleton, "skeleton has no joints");
+  if (samples.count() == 0 || static_cast<std::size_t>(samples.joint_count) != n)
+    return Status::error(ErrorCode::size_mismatch, "convention samples do not match the skeleton's %zu joints", n);
   if (explicit_scale < 0.0 || !std::isfinite(explicit_scale))
     return Status::error(ErrorCode::invalid_argument, "scale must be > 0 (or 0 to infer), got %g", explicit_scale);
-  const std::vector<glm::dvec3> pos = rest_positions(s);
-  if (up == Axis::infer) up = infer_up(s, pos);
+  out.sample_count = static_cast<int>(samples.count());
+  out.pelvis = find_pelvis(parents);
+  out.up_given = up != Axis::infer;
+  out.forward_given = forward != Axis::infer;
+  if (up == Axis::infer) {
+    UPE_TRY(infer_up(parents, samples, out.pelvis, out));
+    up = out.source_up;
+  }
   const glm::dvec3 u = axis_vector(up);
-  double lowest = 0.0;
-  const double height = extent_along(pos, u, lowest);
-  if (forward == Axis::infer) {
-    const glm::dvec3 left = left_from_names(s, pos, u);
-    if (glm::length(left) > 1e-3 * height) {
-      forward = snap_to_axis(glm::cross(axis_vector(snap_to_axis(left)), u));
-    } else {
-      const glm::dvec3 f = forward_from_toes(s, pos, u, height);
-      forward = glm::length(f) > 1e-9 ? snap_to_axis(f) : Axis::infer;
-      if (forward != Axis::infer && std::abs(glm::dot(axis_vector(forward), u)) > 0.5) forward = Axis::infer;
+
+  // Standing height and pelvis height: lower medians over the samples.
+  std::vector<double> heights, pelvis_heights;
+  for (std::size_t k = 0; k < samples.count(); ++k) {
+    double lo = 0.0, hi = 0.0;
+    for (std::size_t j = 0; j < n; ++j) {
+      const double h = glm::dot(samples.at(k, j), u);
+      if (j == 0 || h < lo) lo = h;
+      if (j == 0 || h > hi) hi = h;
     }
-    if (forward == Axis::infer) {
-      // No cue: keep the file's own horizontal axis that is +Z for Y-up.
-      const glm::dvec3 z(0, 0, 1), y(0, 1, 0);
-      forward = snap_to_axis(std::abs(glm::dot(u, z)) > 0.5 ? (u.z > 0 ? -y : y) : z);
+    heights.push_back(hi - lo);
+    if (out.pelvis >= 0)
+      pelvis_heights.push_back(glm::dot(samples.at(k, static_cast<std::size_t>(out.pelvis)), u) - lo);
+  }
+  const double height = order_statistic(heights, 1, 2);
+  out.source_height = height;
+  out.standing_height = order_statistic(heights, 9, 10);
+  out.pelvis_height = out.pelvis >= 0 ? order_statistic(pelvis_heights, 9, 10) : -1.0;
+  // Facing at the first sample: reported, never applied.
+  const glm::dvec3* first = samples.positions.data();
+  const glm::dvec3 left = left_from_names(names, first, u);
+  if (height > 0.0 && glm::length(left) > 1e-3 * height) {
+    out.facing = snap_to_axis(glm::cross(axis_vector(snap_to_axis(left)), u));
+    out.facing_cue = "mirror-named pairs";
+  } else {
+    const glm::dvec3 f = forward_from_toes(parents, first, u, height);
+    const Axis a = glm::length(f) > 1e-9 ? snap_to_axis(f) : Axis::infer;
+    if (a != Axis::infer && std::abs(glm::dot(axis_vector(a), u)) < 0.5) {
+      out.facing = a;
+      out.facing_cue = "toes";
+    } else {
+      out.facing_cue = "no cue";
     }
   }
+
+  if (forward == Axis::infer) forward = minimal_forward(up);
   if (std::abs(glm::dot(axis_vector(forward), u)) > 0.5)
     return Status::error(ErrorCode::invalid_argument, "up axis %s and forward axis %s are not perpendicular",
                          axis_name(up), axis_name(forward));
@@ -415,7 +531,6 @@ struct UnitCandidate {
   out.source_forward = forward;
   out.m = frame_change(up, forward);
   out.qm = glm::normalize(glm::quat_cast(out.m));
-  out.source_height = height;
   if (explicit_scale > 0.0) {
     out.scale = explicit_scale;
     out.unit_name = "explicit";
@@ -423,15 +538,18 @@ struct UnitCandidate {
     out.scale = file_scale;
     out.unit_name = file_unit_name;
   } else {
-    const int pelvis = find_pelvis(s);
-    const double pelvis_height = pelvis >= 0 ? glm::dot(pos[static_cast<std::size_t>(pelvis)], u) - lowest : -1.0;
-    const UnitCandidate unit = infer_unit(height, pelvis_height);
+    if (!(height > 1e-9) || !std::isfinite(height))
+      return Status::error(ErrorCode::bad_skeleton,
+                           "cannot infer the unit: the figure has no height along %s (all joints at one level); give "
+                           "the scale",
+                           axis_name(up));
+    UnitCandidate unit = infer_unit(out.standing_height, out.pelvis_height);
+    if (unit.metres_per_unit == 0.0) unit = {1.7 / height, "normalised"};
     out.scale = unit.metres_per_unit;
     out.unit_name = unit.name;
   }
   return Status::ok();
 }
-
 // Converts a file-space translation / rotation to the output convention.
 [[nodiscard]] inline glm::vec3 convert_vector(const Resolved& r, const glm::dvec3& v) {
   return glm::vec3(r.scale * (r.m * v));

@@ -15,8 +15,9 @@ is unlikely:
 The units and axes of each fixture are not inferred here: they are the facts
 from shared/data/README.md (CMU units 0.0254/0.45 m, cm for Daz and m21,
 metres for bvh11's scaled files, FAIR Z-up facing -Y). Only the "normalised"
-ones (FAIR, beemsoft) need the spec rule: scale so that the rest skeleton's
-extent along up (End Sites included) is 1.7 m.
+ones (FAIR, beemsoft) need the spec rule (docs/CONVENTIONS.md): scale so that
+the lower median, over the sampled frames 0, s, 2s, ... (s = ceil(F / 64)), of
+the extent along up of all joints (End Sites included) is 1.7 m.
 
 Run:  /usr/bin/python3 tests/reference/bvh_fk_reference.py
 Writes tests/data/bvh/fk_expected.csv: fixture,frame,joint,x,y,z
@@ -138,20 +139,14 @@ def world_positions(joints, frame_values):
     return np.array([w[:3, 3] for w in world])
 
 
-def rest_positions(joints):
-    p = []
-    for j in joints:
-        p.append(j.offset if j.parent < 0 else p[j.parent] + j.offset)
-    return np.array(p)
-
-
 def main():
     rows = ["fixture,frame,joint,x,y,z"]
     for fixture, (scale, m, up_axis) in FIXTURES.items():
         joints, data = parse_bvh(os.path.join(DATA, fixture + ".bvh"))
         if scale == "height":
-            rest = rest_positions(joints)
-            scale = 1.7 / (rest[:, up_axis].max() - rest[:, up_axis].min())
+            step = (len(data) + 63) // 64
+            extents = sorted(np.ptp(world_positions(joints, data[f])[:, up_axis]) for f in range(0, len(data), step))
+            scale = 1.7 / extents[(len(extents) - 1) // 2]
         for f in FRAMES:
             p = world_positions(joints, data[f]) @ m.T * scale
             for j, q in zip(joints, p):

@@ -274,23 +274,28 @@ def frame_change(up: str, forward: str) -> np.ndarray:
 
 
 def infer_unit(height: float, pelvis_height: float):
-    """(metres per unit, name); ``pelvis_height`` < 0 means unknown."""
-    if not (height > 1e-9 and np.isfinite(height)):
-        return 1.0, "metres (degenerate skeleton)"
+    """(metres per unit, name), or (0.0, "normalised") when no unit fits (the caller
+    scales the median height to 1.7 m). ``height`` and ``pelvis_height`` are upper
+    deciles over the samples; ``pelvis_height`` < 0 means unknown."""
     for mpu, name in UNITS:
         h, p = height * mpu, pelvis_height * mpu
-        if h < 1.25 or h > 2.25:
+        if h < 1.25 or h > 2.6:
             continue
-        if pelvis_height >= 0 and (p < 0.65 or p > 1.15):
+        if pelvis_height >= 0 and (p < 0.55 or p > 1.15):
             continue
         return mpu, name
-    return NORMALISED_HEIGHT / height, "normalised"
+    return 0.0, "normalised"
+
+
+def order_statistic(values, num: int, den: int) -> float:
+    """The element at index (n - 1) * num // den of the sorted values (no
+    interpolation, as the C++): 1/2 is the lower median, 9/10 the upper decile."""
+    v = np.sort(np.asarray(values, np.float64))
+    return float(v[(len(v) - 1) * num // den])
 
 
 def lower_median(values) -> float:
-    """The element at index (n - 1) // 2 of the sorted values."""
-    v = np.sort(np.asarray(values, np.float64))
-    return float(v[(len(v) - 1) // 2])
+    return order_statistic(values, 1, 2)
 
 
 def _pct(n: int, total: int) -> str:
@@ -353,7 +358,9 @@ def resolve(names, parents, samples, explicit_scale: float = 0.0, file_scale: fl
         if not (height > 1e-9 and np.isfinite(height)):
             raise ConventionError(f"unit cannot be inferred: the figure's height along {up} is {height:.6g} "
                                   f"(degenerate); give the scale")
-        ph = lower_median(h[:, pelvis] - h.min(1)) if pelvis >= 0 else -1.0
-        scale, unit = infer_unit(height, ph)
+        ph = order_statistic(h[:, pelvis] - h.min(1), 9, 10) if pelvis >= 0 else -1.0
+        scale, unit = infer_unit(order_statistic(h.max(1) - h.min(1), 9, 10), ph)
+        if scale == 0.0:
+            scale = NORMALISED_HEIGHT / height
     facing = infer_facing(names, parents, samples[0], up, height)
     return Resolved(scale, unit, up, forward, m, height, facing, pelvis, frames, votes)

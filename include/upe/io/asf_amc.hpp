@@ -34,7 +34,7 @@
 // length` (CMU: length 0.45, so 1 unit = 1/0.45 inch = 0.056444 m), angles
 // are `angle deg|rad` (an AMC ":RADIANS"/":DEGREES" line overrides it for the
 // AMC values). AsfAmcOptions::scale overrides the length unit. Up and facing
-// are inferred as for BVH (upe/motion.hpp; CMU is Y up, facing +Z) unless given.
+// are inferred from the AMC's animation as for BVH (docs/CONVENTIONS.md) unless given.
 // AMC stores no frame rate: frame_time comes from the options (CMU: 120 Hz).
 //
 // Accepted: '#' comment lines anywhere (the "#!OML:ASF ..." first line of
@@ -447,10 +447,16 @@ class AsfParser {
   return Status::ok();
 }
 
-}  // namespace asf_detail
+// Metres per file unit from ASF `:units length` (lengths are inches / length).
+[[nodiscard]] inline double file_unit(double length_unit, const char*& name) {
+  name = std::abs(length_unit - 0.45) < 1e-9 ? "cmu_units" : "asf_inches_over_length";
+  return 0.0254 / length_unit;
+}
 
-[[nodiscard]] inline Status parse_asf(std::string_view asf_text, const AsfAmcOptions& options, AsfSkeleton& out) {
-  using namespace asf_detail;
+// Parses an ASF and converts it with `conv`, or, when null, with the
+// conventions inferred from its rest pose (an ASF alone has no animation).
+[[nodiscard]] inline Status build_skeleton(std::string_view asf_text, const AsfAmcOptions& options,
+                                           const convention::Resolved* conv, AsfSkeleton& out) {
   out = AsfSkeleton{};
   AsfFile f;
   UPE_TRY(AsfParser(asf_text).parse(f));
@@ -489,10 +495,19 @@ class AsfParser {
         return Status::error(ErrorCode::parse_error, "ASF: joint name '%s' is used twice",
                              text::TokenExcerpt(raw.names[k]).c_str());
 
-  const double file_scale = 0.0254 / f.length_unit;
-  const char* unit = std::abs(f.length_unit - 0.45) < 1e-9 ? "cmu_units" : "asf_inches_over_length";
-  UPE_TRY(convention::resolve(raw, static_cast<double>(options.scale), file_scale, unit, options.up, options.forward,
-                              out.conv));
+  const char* unit = "";
+  const double file_scale = file_unit(f.length_unit, unit);
+  if (conv != nullptr) {
+    out.conv = *conv;
+  } else {
+    Skeleton rest;
+    for (std::size_t j = 0; j < raw.names.size(); ++j)
+      rest.add_joint(raw.names[j], raw.parents[j], glm::vec3(raw.offsets[j]));
+    convention::Samples samples;
+    UPE_TRY(convention::sample_clip(rest, Motion{}, samples));
+    UPE_TRY(convention::resolve(raw.names, raw.parents, samples, static_cast<double>(options.scale), file_scale, unit,
+                                options.up, options.forward, out.conv));
+  }
 
   std::vector<int> out_index(raw.names.size(), -1);
   for (std::size_t j = 0; j < raw.names.size(); ++j) {
@@ -522,6 +537,13 @@ class AsfParser {
   out.angle_to_rad = f.angle_to_rad;
   out.length_unit = f.length_unit;
   return Status::ok();
+}
+
+}  // namespace asf_detail
+
+// An ASF alone: conventions from its rest pose (docs/CONVENTIONS.md).
+[[nodiscard]] inline Status parse_asf(std::string_view asf_text, const AsfAmcOptions& options, AsfSkeleton& out) {
+  return asf_detail::build_skeleton(asf_text, options, nullptr, out);
 }
 
 namespace asf_detail {
@@ -677,11 +699,26 @@ class AmcReader {
 
 [[nodiscard]] inline Status parse_asf_amc(std::string_view asf_text, std::string_view amc_text,
                                           const AsfAmcOptions& options, Skeleton& out_skeleton, Motion& out_motion,
-                                          AsfAmcInfo* info = nullptr) {
+                                          AsfAmcInfo* info = nullptr, convention::Resolved* conventions = nullptr) {
   out_skeleton = Skeleton{};
   out_motion = Motion{};
+  // Once in the file's own units and axes, End Sites kept, to infer the
+  // conventions from the animation; then converted.
+  AsfAmcOptions file_space = options;
+  file_space.keep_end_sites = true;
+  const convention::Resolved identity;
   AsfSkeleton asf;
-  UPE_TRY(parse_asf(asf_text, options, asf));
+  UPE_TRY(asf_detail::build_skeleton(asf_text, file_space, &identity, asf));
+  UPE_TRY(parse_amc(amc_text, asf, file_space, out_motion));
+  convention::Samples samples;
+  UPE_TRY(convention::sample_clip(asf.skeleton, out_motion, samples));
+  const char* unit = "";
+  const double file_scale = asf_detail::file_unit(asf.length_unit, unit);
+  convention::Resolved conv;
+  UPE_TRY(convention::resolve(asf.skeleton.names, asf.skeleton.parents, samples, static_cast<double>(options.scale),
+                              file_scale, unit, options.up, options.forward, conv));
+  out_motion = Motion{};
+  UPE_TRY(asf_detail::build_skeleton(asf_text, options, &conv, asf));
   UPE_TRY(parse_amc(amc_text, asf, options, out_motion));
   if (info != nullptr) {
     info->scale_applied = static_cast<float>(asf.conv.scale);
@@ -691,6 +728,7 @@ class AmcReader {
     info->bone_count = static_cast<int>(asf.bones.size());
     info->frame_count = out_motion.frame_count;
   }
+  if (conventions != nullptr) *conventions = conv;
   out_skeleton = std::move(asf.skeleton);
   return Status::ok();
 }
@@ -698,13 +736,14 @@ class AmcReader {
 // Reads both files; io_error when either cannot be read.
 [[nodiscard]] inline Status read_asf_amc_files(const std::string& asf_path, const std::string& amc_path,
                                                const AsfAmcOptions& options, Skeleton& out_skeleton, Motion& out_motion,
-                                               AsfAmcInfo* info = nullptr) {
+                                               AsfAmcInfo* info = nullptr,
+                                               convention::Resolved* conventions = nullptr) {
   out_skeleton = Skeleton{};
   out_motion = Motion{};
   std::string asf, amc;
   UPE_TRY(text::read_file(asf_path.c_str(), asf));
   UPE_TRY(text::read_file(amc_path.c_str(), amc));
-  return parse_asf_amc(asf, amc, options, out_skeleton, out_motion, info);
+  return parse_asf_amc(asf, amc, options, out_skeleton, out_motion, info, conventions);
 }
 
 }  // namespace upe

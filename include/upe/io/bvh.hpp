@@ -30,9 +30,9 @@
 //    rotation (kept by default: IK needs end effectors), or are dropped with
 //    BvhOptions::keep_end_sites = false.
 //
-// Units, up axis and facing are inferred from the rest skeleton (the rules
-// are in upe/motion.hpp) unless BvhOptions gives them; BvhInfo reports what
-// was used.
+// Units and up axis are inferred from the animation (docs/CONVENTIONS.md)
+// unless BvhOptions gives them; BvhInfo and convention::Resolved report what
+// was used. End Sites count towards Skeleton::kMaxJoints while inferring.
 #pragma once
 
 #include <cmath>
@@ -64,7 +64,7 @@ struct BvhInfo {
   const char* unit_name = "";           // "metres", "centimetres", "cmu_units", "normalised", "explicit", ...
   Axis source_up = Axis::infer;         // the file's up axis that became +Y
   Axis source_forward = Axis::infer;    // the file's forward axis that became +Z
-  float source_height = 0.0f;           // rest skeleton extent along up, file units
+  float source_height = 0.0f;           // standing height along up, file units
   int channel_count = 0;                // numbers per frame line
   int line_count = 0;                   // lines in the text
   bool has_local_translations = false;  // a non-root joint has position channels
@@ -371,19 +371,15 @@ inline void joint_pose(const JointInfo& info, const glm::dvec3& offset, const do
   return Status::ok();
 }
 
-}  // namespace bvh_detail
-
-[[nodiscard]] inline Status parse_bvh(std::string_view text, const BvhOptions& options, Skeleton& out_skeleton,
-                                      Motion& out_motion, BvhInfo* info = nullptr) {
-  using namespace bvh_detail;
+// Parses the text and converts it with `conv` (the default Resolved: the
+// file's own units and axes).
+[[nodiscard]] inline Status convert(std::string_view text, const convention::Resolved& conv, bool keep_end_sites,
+                                    Skeleton& out_skeleton, Motion& out_motion, BvhInfo* info) {
   out_skeleton = Skeleton{};
   out_motion = Motion{};
   Hierarchy h;
   TokenReader reader(text);
   UPE_TRY(HierarchyParser(reader, h).parse());
-
-  convention::Resolved conv;
-  UPE_TRY(convention::resolve(h.raw, static_cast<double>(options.scale), 0.0, "", options.up, options.forward, conv));
 
   // Output joints: raw joints minus dropped End Sites (leaves, so the
   // depth-first order and parent indices stay valid).
@@ -391,7 +387,7 @@ inline void joint_pose(const JointInfo& info, const glm::dvec3& offset, const do
   std::vector<int> out_index(raw_n, -1);
   Skeleton skel;
   for (std::size_t j = 0; j < raw_n; ++j) {
-    if (h.raw.is_end_site[j] != 0 && !options.keep_end_sites) continue;
+    if (h.raw.is_end_site[j] != 0 && !keep_end_sites) continue;
     const int p = h.raw.parents[j];
     out_index[j] = skel.add_joint(h.raw.names[j], p < 0 ? -1 : out_index[static_cast<std::size_t>(p)],
                                   convention::convert_vector(conv, h.raw.offsets[j]));
@@ -449,14 +445,40 @@ inline void joint_pose(const JointInfo& info, const glm::dvec3& offset, const do
   return Status::ok();
 }
 
+}  // namespace bvh_detail
+
+// Parses BVH text: once in the file's own units and axes (End Sites kept) to
+// infer the conventions from the animation (docs/CONVENTIONS.md), then again
+// converted. `conventions`, when given, receives what was inferred.
+[[nodiscard]] inline Status parse_bvh(std::string_view text, const BvhOptions& options, Skeleton& out_skeleton,
+                                      Motion& out_motion, BvhInfo* info = nullptr,
+                                      convention::Resolved* conventions = nullptr) {
+  out_skeleton = Skeleton{};
+  out_motion = Motion{};
+  Skeleton file_skeleton;
+  Motion file_motion;
+  UPE_TRY(bvh_detail::convert(text, convention::Resolved{}, true, file_skeleton, file_motion, nullptr));
+  convention::Samples samples;
+  UPE_TRY(convention::sample_clip(file_skeleton, file_motion, samples));
+  convention::Resolved conv;
+  UPE_TRY(convention::resolve(file_skeleton.names, file_skeleton.parents, samples, static_cast<double>(options.scale),
+                              0.0, "", options.up, options.forward, conv));
+  file_skeleton = Skeleton{};
+  file_motion = Motion{};
+  UPE_TRY(bvh_detail::convert(text, conv, options.keep_end_sites, out_skeleton, out_motion, info));
+  if (conventions != nullptr) *conventions = conv;
+  return Status::ok();
+}
+
 // Reads and parses a BVH file; io_error when it cannot be read.
 [[nodiscard]] inline Status read_bvh_file(const std::string& path, const BvhOptions& options, Skeleton& out_skeleton,
-                                          Motion& out_motion, BvhInfo* info = nullptr) {
+                                          Motion& out_motion, BvhInfo* info = nullptr,
+                                          convention::Resolved* conventions = nullptr) {
   out_skeleton = Skeleton{};
   out_motion = Motion{};
   std::string text;
   UPE_TRY(text::read_file(path.c_str(), text));
-  return parse_bvh(text, options, out_skeleton, out_motion, info);
+  return parse_bvh(text, options, out_skeleton, out_motion, info, conventions);
 }
 
 }  // namespace upe
