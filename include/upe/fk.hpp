@@ -112,31 +112,22 @@ struct FkJob {
   // in all). A parent that is not there (a chain deeper than kChain, or joints
   // in an order that is not depth-first: validation asks only for parents
   // before children) is recomputed from its root by the same products.
-  static constexpr int kChain = 64;  // a power of two
+  static constexpr int kChain = 64;
   struct Chain {
     glm::quat rotation[kChain];
     int joint[kChain];
-    int start = 0, count = 0;
+    int count = 0;
     // Pops down to `p`; false when `p` is not on the chain (it is then empty).
     bool find(int p, glm::quat& out) {
-      while (count > 0) {
-        const int top = (start + count - 1) & (kChain - 1);
-        if (joint[top] == p) {
-          out = rotation[top];
-          return true;
-        }
-        --count;
-      }
-      return false;
+      while (count > 0 && joint[count - 1] != p) --count;
+      if (count == 0) return false;
+      out = rotation[count - 1];
+      return true;
     }
     void push(int j, const glm::quat& w) {
-      if (count == kChain) {  // drop the oldest ancestor
-        start = (start + 1) & (kChain - 1);
-        --count;
-      }
-      const int at = (start + count) & (kChain - 1);
-      joint[at] = j;
-      rotation[at] = w;
+      if (count == kChain) count = 0;  // deeper than kChain: start over (parents are recomputed)
+      joint[count] = j;
+      rotation[count] = w;
       ++count;
     }
   };
