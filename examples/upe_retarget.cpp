@@ -7,12 +7,19 @@
 //                [--map anchor=joint]... [--map-file FILE]  name-mapping overrides (module-less targets)
 //                [--sheet OUT.png] [--columns C]          contact sheet: source and target over C frames
 //                [--storage f32|f16|bf16|bf16-dot]        re-encode every network's weights at load
+//                [--verbose]                              conventions inferred, modules compared
+//                [--up A] [--forward A] [--scale S]       the source's conventions (docs/CONVENTIONS.md)
+//                [--target-up A] [--target-forward A] [--target-scale S]   the BVH target's
+//                [--upe-space]                            BVH out in upe's metres / Y up, not the target file's own
 //
 // Modules: every topology module (*.upew, kind "topology") in --models
 // (default models/) is loaded; the source and the target each pick the module
-// whose SKEL joint names and parents equal theirs (of two, the one stored
-// like the core: models/ ships m21 both as f32 and bf16). The target's own rest
-// offsets (its proportions) are used by the IK network and the refiner.
+// whose skeleton matches theirs (upe/retarget/skeleton_match.hpp: the same
+// tree, names naming the same joints, rest geometry equal up to constant joint
+// frame rotations, which are converted; of two, the one stored like the core:
+// models/ ships m21 both as f32 and bf16). The target's own rest offsets (its
+// proportions) are used by the IK network and the refiner. A BVH output is
+// written in the target file's own units and axes (--upe-space: upe's).
 // A target without a module (every glTF character shipped in tests/data: their
 // modules in models/ are in the bind-pose form of MODULE_CONTRACT.md 3.1, which
 // this tool does not convert yet; any other rig) is decoded through the anchor: its joints are mapped to the
@@ -46,6 +53,7 @@
 #include "upe/retarget/mapped_target.hpp"
 #include "upe/retarget/preset.hpp"
 #include "upe/retarget/retarget.hpp"
+#include "upe/retarget/skeleton_match.hpp"
 
 namespace {
 
@@ -94,6 +102,33 @@ bool parse_override(const std::string& line, std::pair<std::string, std::string>
   return !out.first.empty();
 }
 
+bool parse_axis(const std::string& s, upe::Axis& out) {
+  static constexpr upe::Axis kAll[] = {upe::Axis::pos_x, upe::Axis::neg_x, upe::Axis::pos_y,
+                                       upe::Axis::neg_y, upe::Axis::pos_z, upe::Axis::neg_z};
+  for (const upe::Axis a : kAll)
+    if (s == upe::axis_name(a)) {
+      out = a;
+      return true;
+    }
+  return false;
+}
+
+// What the reader inferred and from what (docs/CONVENTIONS.md), for --verbose.
+void print_conventions(const char* role, const std::string& file, const upe::convention::Resolved& c) {
+  std::printf("%s %s:\n", role, file.c_str());
+  if (c.up_given)
+    std::printf("  up %s (given)\n", upe::axis_name(c.source_up));
+  else
+    std::printf("  up %s: the upper body above the legs in %d of %d sampled frames\n", upe::axis_name(c.source_up),
+                c.up_votes, c.votes);
+  std::printf("  axes: file %s becomes +Z (%s)\n", upe::axis_name(c.source_forward),
+              c.forward_given ? "given" : "the smallest rotation taking up to +Y; the file's horizontal axes are kept");
+  std::printf("  facing at frame 0: %s (%s)\n", c.facing == upe::Axis::infer ? "unknown" : upe::axis_name(c.facing),
+              c.facing_cue);
+  std::printf("  unit %s, %.6g m per file unit (median height %.4g file units, standing %.4g, pelvis %.4g)\n",
+              c.unit_name, c.scale, c.source_height, c.standing_height, c.pelvis_height);
+}
+
 struct StageSum {
   upe::RetargetTiming t;
   void add(const upe::RetargetTiming& x) { t += x; }
@@ -104,7 +139,8 @@ struct StageSum {
 int main(int argc, char** argv) {
   std::string source, target, out, models = "models", core_path, sheet, map_file;
   std::vector<std::pair<std::string, std::string>> overrides;
-  bool refine = true, contacts = true;
+  bool refine = true, contacts = true, verbose = false, upe_space = false;
+  upe::BvhOptions src_opt, tgt_opt;  // --up/--forward/--scale, --target-up/...
   int max_frames = -1, start = 0, step = 1, columns = 6;
   upe::WeightLoadOptions load;  // --storage
   for (int i = 1; i < argc; ++i) {
@@ -122,6 +158,24 @@ int main(int argc, char** argv) {
       refine = false;
     } else if (a == "--no-contacts") {
       contacts = false;
+    } else if (a == "--verbose" || a == "-v") {
+      verbose = true;
+    } else if (a == "--upe-space") {
+      upe_space = true;
+    } else if (a == "--up" || a == "--forward" || a == "--target-up" || a == "--target-forward") {
+      upe::BvhOptions& o = a.rfind("--target", 0) == 0 ? tgt_opt : src_opt;
+      const std::string v = next();
+      if (!parse_axis(v, a.find("up") != std::string::npos ? o.up : o.forward)) {
+        std::fprintf(stderr, "upe-retarget: %s takes +X, -X, +Y, -Y, +Z or -Z, not '%s'\n", a.c_str(), v.c_str());
+        return 2;
+      }
+    } else if (a == "--scale" || a == "--target-scale") {
+      const float v = std::strtof(next().c_str(), nullptr);
+      if (!(v > 0.0f)) {
+        std::fprintf(stderr, "upe-retarget: %s takes metres per file unit (> 0)\n", a.c_str());
+        return 2;
+      }
+      (a == "--scale" ? src_opt : tgt_opt).scale = v;
     } else if (a == "--frames") {
       max_frames = std::atoi(next().c_str());
     } else if (a == "--start") {
@@ -160,7 +214,9 @@ int main(int argc, char** argv) {
                  "usage: upe-retarget SOURCE.bvh --to TARGET.(bvh|glb|gltf) -o OUT.(bvh|glb|gltf) [--models DIR]\n"
                  "       [--core FILE] [--no-refine] [--no-contacts] [--start F] [--frames N] [--step K] [--map "
                  "anchor=joint]...\n"
-                 "       [--map-file FILE] [--sheet OUT.png] [--columns C] [--storage f32|f16|bf16|bf16-dot]\n");
+                 "       [--map-file FILE] [--sheet OUT.png] [--columns C] [--storage f32|f16|bf16|bf16-dot]\n"
+                 "       [--verbose] [--up A] [--forward A] [--scale S] [--target-up A] [--target-forward A]\n"
+                 "       [--target-scale S] [--upe-space]\n");
     return 2;
   }
   if (!map_file.empty()) {
@@ -220,27 +276,66 @@ int main(int argc, char** argv) {
     if (auto st = upe::TopologyModel::load(wf, core, *m, load); !st) return fail(f, st);
     modules.push_back(std::move(m));
   }
-  // glTF character modules (bind-pose form, MODULE_CONTRACT.md 3.1) are not
-  // picked: their rotations would need the bind-pose conversion, so those
-  // characters go through the anchor + refiner like any module-less rig.
-  auto pick = [&](const upe::Skeleton& s) -> const upe::TopologyModel* {
+  // A module is used for a skeleton only when the tree, the joints its names
+  // name and the rest geometry agree (skeleton_match.hpp); frames that differ
+  // by constant rotations are converted. glTF character modules (bind-pose
+  // form, MODULE_CONTRACT.md 3.1) are not picked: their rotations would need
+  // the bind-pose conversion, so those characters go through the anchor +
+  // refiner like any module-less rig.
+  auto pick = [&](const upe::Skeleton& s, const char* role, upe::SkeletonMatch& match) -> const upe::TopologyModel* {
     const upe::TopologyModel* found = nullptr;
     for (const auto& m : modules) {
-      if (m->skeleton().names != s.names || m->skeleton().parents != s.parents) continue;
+      upe::SkeletonMatch sm;
+      if (auto st = upe::match_skeleton(m->skeleton(), s, sm); !st) {
+        if (verbose) std::printf("%s: module %s not compared: %s\n", role, m->name().c_str(), st.message());
+        continue;
+      }
+      if (!sm.matches) {
+        if (verbose && sm.why.rfind("the joint tree differs", 0) != 0)
+          std::printf("%s: module %s not used: %s\n", role, m->name().c_str(), sm.why.c_str());
+        continue;
+      }
       if (m->gltf_bind_form()) {
         std::printf("module %s matches but is a glTF bind-pose module (not converted here): decoding without it\n",
                     m->name().c_str());
         continue;
       }
-      if (found == nullptr || m->f().storage() == core.encoder().storage()) found = m.get();
+      // Prefer equal names, then the closest rest geometry, then weights
+      // stored like the core's.
+      const bool better =
+          found == nullptr || (sm.same_names && !match.same_names) ||
+          (sm.same_names == match.same_names && (sm.worst_residual_deg < match.worst_residual_deg - 0.5f ||
+                                                 (std::abs(sm.worst_residual_deg - match.worst_residual_deg) <= 0.5f &&
+                                                  m->f().storage() == core.encoder().storage())));
+      if (better) {
+        found = m.get();
+        match = sm;
+      }
     }
+    if (found != nullptr && (verbose || match.frames_differ || !match.same_names))
+      std::printf("%s: module %s (%s; %s)\n", role, found->name().c_str(),
+                  match.same_names ? "same joint names" : "other names for the same joints",
+                  match.frames_differ ? "joint frames differ by constant rotations, converted" : "same joint frames");
     return found;
   };
   // Source clip.
   upe::Skeleton src_skel;
   upe::Motion full;
-  if (auto st = upe::read_bvh_file(source, {}, src_skel, full); !st) return fail(source, st);
-  const upe::TopologyModel* sm = pick(src_skel);
+  upe::convention::Resolved src_conv;
+  if (auto st = upe::read_bvh_file(source, src_opt, src_skel, full, nullptr, &src_conv); !st) return fail(source, st);
+  if (verbose) print_conventions("source", source, src_conv);
+  upe::SkeletonMatch src_match;
+  const upe::TopologyModel* sm = pick(src_skel, "source", src_match);
+  // A matched source whose joint frames differ is read in the module's frames
+  // (same world motion): its rest pose is then the module's standing figure.
+  if (sm != nullptr && src_match.frames_differ) {
+    for (int f = 0; f < full.frame_count; ++f) {
+      upe::Span<glm::quat> r(full.local_rotations.data() + static_cast<std::size_t>(f) * src_skel.parents.size(),
+                             src_skel.parents.size());
+      if (auto st = upe::to_module_frames(src_match, src_skel.parents, r); !st) return fail("source frames", st);
+    }
+    src_skel = upe::in_module_frames(src_match, src_skel);
+  }
   // No module: the preset with the most joints that the source's names cover.
   const upe::PresetModel* sp = nullptr;
   upe::JointMap src_map;
@@ -287,11 +382,20 @@ int main(int argc, char** argv) {
     if (auto st = upe_example::load_gltf_character(target, character); !st) return fail(target, st);
     tgt_skel = character.skin.skeleton;
 #endif
-  } else {
-    upe::Motion tgt_rest;
-    if (auto st = upe::read_bvh_file(target, {}, tgt_skel, tgt_rest); !st) return fail(target, st);
   }
-  const upe::TopologyModel* tm = pick(tgt_skel);
+  upe::convention::Resolved tgt_conv;
+  if (!gltf_target) {
+    upe::Motion tgt_rest;
+    if (auto st = upe::read_bvh_file(target, tgt_opt, tgt_skel, tgt_rest, nullptr, &tgt_conv); !st)
+      return fail(target, st);
+    if (verbose) print_conventions("target", target, tgt_conv);
+  }
+  upe::SkeletonMatch tgt_match;
+  const upe::TopologyModel* tm = pick(tgt_skel, "target", tgt_match);
+  // The decoder runs in the module's joint frames (the target's proportions,
+  // the module's bone axes); its rotations are converted back per frame.
+  const upe::Skeleton tgt_in_module =
+      tm != nullptr && tgt_match.frames_differ ? upe::in_module_frames(tgt_match, tgt_skel) : tgt_skel;
   const std::size_t jt = static_cast<std::size_t>(tgt_skel.joint_count());
   upe::Motion result;
   result.frame_count = frames;
@@ -328,7 +432,7 @@ int main(int argc, char** argv) {
     target_kind = "module " + tm->name();
     upe::RetargetOptions opt = eopt;
     opt.refine = refine;
-    if (auto st = upe::RetargetContext::create(core, nullptr, tm, 1, opt, dec, nullptr, &tgt_skel); !st)
+    if (auto st = upe::RetargetContext::create(core, nullptr, tm, 1, opt, dec, nullptr, &tgt_in_module); !st)
       return fail("decode context", st);
     if (src_root_height > 0.0f)
       if (auto st = dec.set_root_scale(dec.target_root_height() / src_root_height); !st) return fail("root scale", st);
@@ -367,6 +471,8 @@ int main(int argc, char** argv) {
                                 : mdec.decode(latent, mspan, rot, root_out, 1, fspan);
         !st)
       return fail("decode", st);
+    if (tm != nullptr && tgt_match.frames_differ)
+      if (auto st = upe::to_file_frames(tgt_match, tgt_skel.parents, rot); !st) return fail("target frames", st);
     sum.add(tm != nullptr ? dec.timing() : mdec.timing());
     const upe::IkResult& r = tm != nullptr ? dec.ik_result(0) : mdec.ik_result(0);
     if (refine || tm == nullptr) {
@@ -379,8 +485,28 @@ int main(int argc, char** argv) {
 #if UPE_WITH_GLTF
     if (auto st = upe_example::write_gltf_animation(character, result, out, "upe_retarget"); !st) return fail(out, st);
 #endif
-  } else {
+  } else if (upe_space) {
     if (auto st = upe::write_bvh_file(out, tgt_skel, result); !st) return fail(out, st);
+  } else {
+    // In the target file's own units and axes, so the result drops in where
+    // the target came from: offsets, root track and rotations mapped back.
+    upe::Skeleton file_skel;
+    upe::Motion file_rest;
+    upe::BvhOptions raw;
+    raw.up = upe::Axis::pos_y;
+    raw.forward = upe::Axis::pos_z;
+    raw.scale = 1.0f;
+    if (auto st = upe::read_bvh_file(target, raw, file_skel, file_rest); !st) return fail(target, st);
+    const glm::quat qi = glm::conjugate(glm::quat(tgt_conv.qm));
+    const glm::mat3 mi = glm::transpose(glm::mat3(tgt_conv.m));
+    const float inv = static_cast<float>(1.0 / tgt_conv.scale);
+    upe::Motion in_file = result;
+    for (glm::quat& q : in_file.local_rotations) q = glm::normalize(qi * q * glm::conjugate(qi));
+    for (glm::vec3& t : in_file.root_translations) t = inv * (mi * t);
+    upe::BvhWriteOptions wopt;
+    wopt.units_per_metre = 1.0;  // the values are file units already
+    wopt.precision = 9;
+    if (auto st = upe::write_bvh_file(out, file_skel, in_file, wopt); !st) return fail(out, st);
   }
   const double k = 1.0 / frames;
   const upe::RetargetTiming& t = sum.t;

@@ -13,7 +13,8 @@
 //     "upperarm_l", "UpperArm.L", "LeftArm", "LThumb", "lShldr"), or a
 //     single-word ASF/Daz name "l"/"r" + known key ("lfemur", "rhand").
 //  4. The other tokens joined are the key, after dropping "bend" (Daz
-//     "lThighBend") and "hand" before a finger ("LeftHandIndex1").
+//     "lThighBend"), and "hand" ("LeftHandIndex1") or Rigify's "f"
+//     ("f_index.01.L") before a finger.
 // Keys per anchor joint, in priority order (the first key present wins):
 //   pelvis: hips, pelvis, hip (unsided), root         hips (sided hip): upleg, upperleg, thigh, hip, femur
 //   knee: leg, knee, shin, calf, lowerleg, tibia  ankle: foot, ankle
@@ -198,6 +199,8 @@ struct KeyList {
     std::string w = rest[i];
     if (w == "bend") continue;
     if (w == "hand" && i + 1 < rest.size() && detail::is_finger_word(rest[i + 1])) continue;
+    // Rigify's finger prefix ("f_index.01.L").
+    if (w == "f" && i + 1 < rest.size() && detail::is_finger_word(rest[i + 1])) continue;
     if (w == "mid") w = "middle";
     if (w == "little") w = "pinky";
     if (w == "metacarpal") w = "1";
