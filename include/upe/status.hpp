@@ -144,6 +144,7 @@ template <class F>
                          where);
   }
 #else
+  static_cast<void>(where);
   return body();
 #endif
 }
