@@ -54,6 +54,7 @@
 #include "upe/retarget/preset.hpp"
 #include "upe/retarget/retarget.hpp"
 #include "upe/retarget/skeleton_match.hpp"
+#include "upe/retarget/sub_skeleton.hpp"
 
 namespace {
 
@@ -318,6 +319,43 @@ int main(int argc, char** argv) {
                   match.frames_differ ? "joint frames differ by constant rotations, converted" : "same joint frames");
     return found;
   };
+  // No module for the skeleton itself: one whose skeleton it holds with
+  // joints added (split bones, twist bones, helpers) or taken away (fingers, a
+  // spine joint), by exact names (sub_skeleton.hpp); the most shared joints, then the
+  // fewest missing, win.
+  auto pick_sub = [&](const upe::Skeleton& s, const char* role, upe::SubSkeleton& sub,
+                      upe::SkeletonMatch& match) -> const upe::TopologyModel* {
+    const upe::TopologyModel* found = nullptr;
+    for (const auto& m : modules) {
+      if (m->gltf_bind_form()) continue;
+      upe::SubSkeleton cand;
+      upe::SkeletonMatch cm;
+      if (!upe::find_sub_skeleton(m->skeleton(), s, cand) || !cand.usable) {
+        if (verbose && cand.shared > 0)
+          std::printf("%s: module %s not used as a sub-skeleton: %s\n", role, m->name().c_str(), cand.why.c_str());
+        continue;
+      }
+      if (!upe::match_skeleton(m->skeleton(), cand.module_shaped, cm) || !cm.matches) {
+        if (verbose)
+          std::printf("%s: module %s not used as a sub-skeleton: %s\n", role, m->name().c_str(), cm.why.c_str());
+        continue;
+      }
+      if (found == nullptr || cand.shared > sub.shared ||
+          (cand.shared == sub.shared &&
+           (cand.missing < sub.missing ||
+            (cand.missing == sub.missing && m->f().storage() == core.encoder().storage())))) {
+        found = m.get();
+        sub = std::move(cand);
+        match = cm;
+      }
+    }
+    if (found != nullptr)
+      std::printf(
+          "%s: module %s through its skeleton inside this one (%d joints shared, %d of the module's missing, %d "
+          "extra)\n",
+          role, found->name().c_str(), sub.shared, sub.missing, sub.extra);
+    return found;
+  };
   // Source clip.
   upe::Skeleton src_skel;
   upe::Motion full;
@@ -326,6 +364,26 @@ int main(int argc, char** argv) {
   if (verbose) print_conventions("source", source, src_conv);
   upe::SkeletonMatch src_match;
   const upe::TopologyModel* sm = pick(src_skel, "source", src_match);
+  upe::SubSkeleton src_sub;
+  if (sm == nullptr) sm = pick_sub(src_skel, "source", src_sub, src_match);
+  if (src_sub.usable) {  // the clip on the module's tree: the same world motion of the shared joints
+    const std::size_t nm = src_sub.module_shaped.parents.size();
+    upe::Motion shaped;
+    shaped.frame_count = full.frame_count;
+    shaped.joint_count = static_cast<int>(nm);
+    shaped.frame_time = full.frame_time;
+    shaped.root_translations = full.root_translations;
+    shaped.local_rotations.resize(nm * static_cast<std::size_t>(full.frame_count));
+    std::vector<glm::quat> scratch(src_sub.scratch_size());
+    for (int f = 0; f < full.frame_count; ++f)
+      if (auto st = upe::to_module_shape(
+              src_sub, src_skel, full.frame_rotations(f),
+              upe::Span<glm::quat>(shaped.local_rotations.data() + static_cast<std::size_t>(f) * nm, nm), scratch);
+          !st)
+        return fail("source sub-skeleton", st);
+    full = std::move(shaped);
+    src_skel = src_sub.module_shaped;
+  }
   // A matched source whose joint frames differ is read in the module's frames
   // (same world motion): its rest pose is then the module's standing figure.
   if (sm != nullptr && src_match.frames_differ) {
@@ -392,10 +450,29 @@ int main(int argc, char** argv) {
   }
   upe::SkeletonMatch tgt_match;
   const upe::TopologyModel* tm = pick(tgt_skel, "target", tgt_match);
-  // The decoder runs in the module's joint frames (the target's proportions,
-  // the module's bone axes); its rotations are converted back per frame.
+  upe::SubSkeleton tgt_sub;
+  if (tm == nullptr) tm = pick_sub(tgt_skel, "target", tgt_sub, tgt_match);
+  // The decoder runs on the module's tree (the module-shaped skeleton of a
+  // sub-skeleton match) in the module's joint frames (the target's
+  // proportions, the module's bone axes); rotations are converted back per frame.
+  const upe::Skeleton& tgt_tree = tgt_sub.usable ? tgt_sub.module_shaped : tgt_skel;
   const upe::Skeleton tgt_in_module =
-      tm != nullptr && tgt_match.frames_differ ? upe::in_module_frames(tgt_match, tgt_skel) : tgt_skel;
+      tm != nullptr && tgt_match.frames_differ ? upe::in_module_frames(tgt_match, tgt_tree) : tgt_tree;
+  std::vector<glm::quat> dec_rot(tgt_tree.parents.size()), sub_scratch(tgt_sub.scratch_size());
+  // A target missing joints inside the module's tree cannot bend where the
+  // module bends: its shared joints are refined onto the module-shaped pose.
+  upe::IkRefiner file_ik;
+  upe::IkContext file_ik_ctx;
+  std::vector<glm::vec3> shaped_pos(tgt_tree.parents.size()), file_targets(tgt_skel.parents.size());
+  const bool refine_on_file = tgt_sub.usable && tgt_sub.missing_inside > 0;
+  if (refine_on_file) {
+    std::vector<float> w(tgt_skel.parents.size(), 0.0f);
+    for (std::size_t i = 0; i < w.size(); ++i) w[i] = tgt_sub.file_to_module[i] >= 0 ? 1.0f : 0.0f;
+    upe::IkSettings ks;
+    ks.max_iterations = 16;
+    if (auto st = upe::IkRefiner::create(tgt_skel, ks, w, {}, file_ik); !st) return fail("target refiner", st);
+    if (auto st = upe::IkContext::create(file_ik, file_ik_ctx); !st) return fail("target refiner", st);
+  }
   const std::size_t jt = static_cast<std::size_t>(tgt_skel.joint_count());
   upe::Motion result;
   result.frame_count = frames;
@@ -464,15 +541,28 @@ int main(int argc, char** argv) {
       return fail("encode", st);
     sum.add(sm != nullptr ? enc.timing() : penc.timing());
     upe::Span<glm::quat> rot(result.local_rotations.data() + static_cast<std::size_t>(f) * jt, jt);
+    const upe::Span<glm::quat> dec_out = tgt_sub.usable ? upe::Span<glm::quat>(dec_rot) : rot;
     upe::Span<glm::vec3> root_out(&result.root_translations[static_cast<std::size_t>(f)], 1);
     const upe::Span<const upe::RootMotion> mspan(&m, 1);
     const upe::Span<const upe::RootFrame> fspan(&fr, 1);
-    if (auto st = tm != nullptr ? dec.decode(latent, mspan, rot, root_out, 1, fspan)
+    if (auto st = tm != nullptr ? dec.decode(latent, mspan, dec_out, root_out, 1, fspan)
                                 : mdec.decode(latent, mspan, rot, root_out, 1, fspan);
         !st)
       return fail("decode", st);
     if (tm != nullptr && tgt_match.frames_differ)
-      if (auto st = upe::to_file_frames(tgt_match, tgt_skel.parents, rot); !st) return fail("target frames", st);
+      if (auto st = upe::to_file_frames(tgt_match, tgt_tree.parents, dec_out); !st) return fail("target frames", st);
+    if (tgt_sub.usable)
+      if (auto st = upe::to_file_shape(tgt_sub, tgt_skel, dec_rot, rot, sub_scratch); !st)
+        return fail("target sub-skeleton", st);
+    if (refine_on_file) {
+      upe::FkJob fk{&tgt_tree, 1, dec_rot, root_out, {}, shaped_pos, {}};
+      if (auto st = fk.run(); !st) return fail("target sub-skeleton FK", st);
+      for (std::size_t i = 0; i < file_targets.size(); ++i) {
+        const int j = tgt_sub.file_to_module[i];
+        file_targets[i] = j >= 0 ? shaped_pos[static_cast<std::size_t>(j)] : glm::vec3(0.0f);
+      }
+      if (auto st = file_ik.run(file_ik_ctx, file_targets, rot, root_out[0]); !st) return fail("target refiner", st);
+    }
     sum.add(tm != nullptr ? dec.timing() : mdec.timing());
     const upe::IkResult& r = tm != nullptr ? dec.ik_result(0) : mdec.ik_result(0);
     if (refine || tm == nullptr) {
