@@ -110,7 +110,7 @@ struct Resolved {
   int sample_count = 0;         // frames sampled (1 for the rest pose)
   int up_votes = 0;             // samples that voted for source_up (0 when up was given)
   int votes = 0;                // samples that voted at all
-  double pelvis_height = -1.0;  // lower median of the pelvis above the lowest joint, file units
+  double pelvis_height = -1.0;  // upper decile of the pelvis above the lowest joint, file units
   bool up_given = false, forward_given = false;
 };
 
@@ -489,7 +489,8 @@ struct UnitCandidate {
   }
   const glm::dvec3 u = axis_vector(up);
 
-  // Standing height and pelvis height: lower medians over the samples.
+  // Heights over the samples: the median extent (reported; normalised units),
+  // upper deciles of the extent and of the pelvis (the unit test: standing).
   std::vector<double> heights, pelvis_heights;
   for (std::size_t k = 0; k < samples.count(); ++k) {
     double lo = 0.0, hi = 0.0;

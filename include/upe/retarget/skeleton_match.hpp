@@ -20,6 +20,7 @@
 
 #include <cmath>
 #include <cstddef>
+#include <cstdio>
 #include <string>
 #include <vector>
 
@@ -206,7 +207,7 @@ struct Wahba {
       for (int a = 0; a < 3; ++a) {
         glm::vec3 e(0.0f);
         e[a] = 1.0f;
-        wahba.add(e, cp * e, 1e-4);
+        wahba.add(e, cp * e, 1e-6);
       }
       c = wahba.solve();
     } else {
