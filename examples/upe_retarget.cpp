@@ -35,12 +35,14 @@
 #include <dirent.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <memory>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "contact_sheet.hpp"
@@ -301,13 +303,17 @@ int main(int argc, char** argv) {
                     m->name().c_str());
         continue;
       }
-      // Prefer equal names, then the closest rest geometry, then weights
-      // stored like the core's.
-      const bool better =
-          found == nullptr || (sm.same_names && !match.same_names) ||
-          (sm.same_names == match.same_names && (sm.worst_residual_deg < match.worst_residual_deg - 0.5f ||
-                                                 (std::abs(sm.worst_residual_deg - match.worst_residual_deg) <= 0.5f &&
-                                                  m->f().storage() == core.encoder().storage())));
+      if (verbose)
+        std::printf("%s: module %s matches (%s names; rest shapes within %.1f degrees, frames turned up to %.1f)\n",
+                    role, m->name().c_str(), sm.same_names ? "same" : "other",
+                    static_cast<double>(sm.worst_residual_deg), static_cast<double>(sm.largest_turn_deg));
+      // Prefer equal names, then the closest rest geometry, then frames that
+      // need the least turning, then weights stored like the core's.
+      const auto rank = [](const upe::SkeletonMatch& x) {
+        return std::make_tuple(x.same_names ? 0 : 1, std::round(x.worst_residual_deg), std::round(x.largest_turn_deg));
+      };
+      const bool better = found == nullptr || rank(sm) < rank(match) ||
+                          (rank(sm) == rank(match) && m->f().storage() == core.encoder().storage());
       if (better) {
         found = m.get();
         match = sm;
