@@ -59,7 +59,7 @@ def standing_height_m(path: str) -> float:
 
 
 def retarget(binary: str, models: str, source: str, target: str, out: str) -> Dict:
-    cmd = [binary, source, "--to", target, "-o", out, "--models", models, "--verbose"]
+    cmd = [binary, source, "--to", target, "-o", out, "--models", models] + (["--verbose"] if READ_OUTPUT_LIKE_TARGET else [])
     p = subprocess.run(cmd, capture_output=True, text=True)
     if p.returncode != 0:
         return {"error": (p.stderr or p.stdout).strip().splitlines()[-1] if (p.stderr or p.stdout) else "failed"}
@@ -77,11 +77,17 @@ def retarget(binary: str, models: str, source: str, target: str, out: str) -> Di
     return info
 
 
+# Outputs are read with the target file's conventions (upe-retarget writes a BVH
+# in the target's own units and axes); False re-infers them from each output
+# (for a tool that writes upe's metres / Y up, as upe-retarget before 2026-12-18).
+READ_OUTPUT_LIKE_TARGET = True
+
+
 def score(out_path: str, target_path: str, truth_path: str, pairs: List[tuple], height_m: float) -> float:
     """Root-relative MPJPE (cm on a 1.70 m body) of the (output joint, truth joint)
     pairs. The output is on the target's skeleton; the truth file has the same
     world motion in its own conventions."""
-    out, out_names, _ = world(out_path, like=target_path)
+    out, out_names, _ = world(out_path, like=target_path if READ_OUTPUT_LIKE_TARGET else None)
     truth, truth_names, _ = world(truth_path)
     oi = [out_names.index(a) for a, _ in pairs]
     ti = [truth_names.index(b) for _, b in pairs]
@@ -167,7 +173,11 @@ def main(argv=None) -> int:
     ap.add_argument("--json")
     ap.add_argument("--markdown")
     ap.add_argument("--only", nargs="*")
+    ap.add_argument("--outputs-in-upe-space", action="store_true",
+                    help="the tool writes upe's metres / Y up (older upe-retarget): re-infer each output's conventions")
     a = ap.parse_args(argv)
+    global READ_OUTPUT_LIKE_TARGET
+    READ_OUTPUT_LIKE_TARGET = not a.outputs_in_upe_space
     result = run(a.suite, a.bin, a.models, a.only)
     table = markdown(result)
     print(table)
