@@ -23,6 +23,14 @@
 //    exactly. A non-uniform scale beyond that tolerance, a shear or a mirror is
 //    reported as an error (the test skips that character or frame with a
 //    message). Tiny authoring noise such as 0.99998 is averaged.
+//
+// Hostile input (tests/test_gltf_hostile.cpp, fuzz/fuzz_gltf.cpp) is an error,
+// never a crash or a hang: files over kMaxGltfBytes, a GLB whose header does
+// not match its size, node indices out of range, a node with two parents or a
+// cycle in the node tree, a skin with no joints, a joint listed twice, more
+// joints than upe::Skeleton::kMaxJoints, an inverse-bind-matrix accessor that
+// is missing, the wrong type or size or not finite (a skin without one is
+// legal glTF: identity matrices), non-finite or zero-length transforms.
 #pragma once
 
 #if defined(__GNUC__) || defined(__clang__)
@@ -39,6 +47,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <cstring>
 #include <string>
 #include <vector>
@@ -60,6 +69,9 @@ namespace upe_test::gltf {
 // (relative) is treated as non-uniform.
 inline constexpr float kUniformScaleTol = 1e-3f;
 
+// Larger glTF files are refused before tinygltf parses them.
+inline constexpr std::size_t kMaxGltfBytes = std::size_t{512} << 20;
+
 // One node's local transform: TRS, or a matrix (glTF forbids animating those).
 struct NodeLocal {
   glm::vec3 t{0.0f};
@@ -80,13 +92,69 @@ inline bool skip_image(tinygltf::Image*, const int, std::string*, std::string*, 
   return true;
 }
 
-[[nodiscard]] inline upe::Status load_glb(const std::string& path, tinygltf::Model& model) {
+// A .glb in memory: the 12-byte header and the chunk headers are checked
+// against `size` before tinygltf sees the bytes.
+[[nodiscard]] inline upe::Status load_glb_bytes(const unsigned char* bytes, std::size_t size, tinygltf::Model& model,
+                                                const char* what = "GLB") {
+  if (size > kMaxGltfBytes)
+    return upe::Status::error(upe::ErrorCode::invalid_argument, "%s: %zu bytes, more than the %zu-byte limit", what,
+                              size, kMaxGltfBytes);
+  auto u32 = [&](std::size_t at) {
+    uint32_t v;
+    std::memcpy(&v, bytes + at, 4);
+    return v;
+  };
+  if (size < 20 || std::memcmp(bytes, "glTF", 4) != 0)
+    return upe::Status::error(upe::ErrorCode::parse_error, "%s: not a GLB file (no 'glTF' header)", what);
+  if (u32(4) != 2)
+    return upe::Status::error(upe::ErrorCode::parse_error, "%s: GLB version %u (only 2 is supported)", what, u32(4));
+  if (u32(8) != size)
+    return upe::Status::error(upe::ErrorCode::truncated, "%s: the header says %u bytes, the file has %zu", what, u32(8),
+                              size);
+  // Chunks: (length, type, data padded to 4); the first is the JSON.
+  for (std::size_t at = 12; at < size;) {
+    if (size - at < 8) return upe::Status::error(upe::ErrorCode::truncated, "%s: truncated chunk header", what);
+    const std::size_t len = u32(at);
+    if (len > size - at - 8)
+      return upe::Status::error(upe::ErrorCode::truncated, "%s: chunk at byte %zu claims %zu bytes, %zu are left", what,
+                                at, len, size - at - 8);
+    if (at == 12 && u32(at + 4) != 0x4E4F534Au)
+      return upe::Status::error(upe::ErrorCode::parse_error, "%s: the first chunk is not JSON", what);
+    at += 8 + len;
+  }
   tinygltf::TinyGLTF loader;
   loader.SetImageLoader(&skip_image, nullptr);
   std::string err, warn;
-  if (!loader.LoadBinaryFromFile(&model, &err, &warn, path))
-    return upe::Status::error(upe::ErrorCode::io_error, "tinygltf could not load %s: %s", path.c_str(), err.c_str());
+  if (!loader.LoadBinaryFromMemory(&model, &err, &warn, bytes, static_cast<unsigned int>(size)))
+    return upe::Status::error(upe::ErrorCode::parse_error, "tinygltf could not load %s: %s", what, err.c_str());
   return upe::Status::ok();
+}
+
+// Reads a whole file (at most kMaxGltfBytes).
+[[nodiscard]] inline upe::Status read_file_bytes(const std::string& path, std::vector<unsigned char>& out) {
+  std::FILE* f = std::fopen(path.c_str(), "rb");
+  if (!f) return upe::Status::error(upe::ErrorCode::io_error, "cannot open %s", path.c_str());
+  out.clear();
+  unsigned char chunk[1 << 16];
+  std::size_t n;
+  while ((n = std::fread(chunk, 1, sizeof(chunk), f)) > 0) {
+    if (out.size() + n > kMaxGltfBytes) {
+      std::fclose(f);
+      return upe::Status::error(upe::ErrorCode::invalid_argument, "%s is larger than the %zu-byte limit", path.c_str(),
+                                kMaxGltfBytes);
+    }
+    out.insert(out.end(), chunk, chunk + n);
+  }
+  const bool bad = std::ferror(f) != 0;
+  std::fclose(f);
+  if (bad) return upe::Status::error(upe::ErrorCode::io_error, "cannot read %s", path.c_str());
+  return upe::Status::ok();
+}
+
+[[nodiscard]] inline upe::Status load_glb(const std::string& path, tinygltf::Model& model) {
+  std::vector<unsigned char> bytes;
+  UPE_TRY(read_file_bytes(path, bytes));
+  return load_glb_bytes(bytes.data(), bytes.size(), model, path.c_str());
 }
 
 // ---------------------------------------------------------------- accessors
@@ -122,16 +190,30 @@ inline bool skip_image(tinygltf::Image*, const int, std::string*, std::string*, 
   if (components == 0 || a.bufferView < 0)
     return upe::Status::error(upe::ErrorCode::bad_tensor, "accessor %d: unsupported type or no buffer view",
                               accessor_index);
+  if (a.bufferView >= static_cast<int>(model.bufferViews.size()))
+    return upe::Status::error(upe::ErrorCode::bad_tensor, "accessor %d: buffer view %d does not exist", accessor_index,
+                              a.bufferView);
   const tinygltf::BufferView& view = model.bufferViews[static_cast<std::size_t>(a.bufferView)];
+  if (view.buffer < 0 || view.buffer >= static_cast<int>(model.buffers.size()))
+    return upe::Status::error(upe::ErrorCode::bad_tensor, "accessor %d: buffer %d does not exist", accessor_index,
+                              view.buffer);
   const tinygltf::Buffer& buffer = model.buffers[static_cast<std::size_t>(view.buffer)];
   const int stride = a.ByteStride(view);
   if (stride <= 0) return upe::Status::error(upe::ErrorCode::bad_tensor, "accessor %d: bad stride", accessor_index);
   const int comp_size = tinygltf::GetComponentSizeInBytes(static_cast<uint32_t>(a.componentType));
+  if (comp_size <= 0)
+    return upe::Status::error(upe::ErrorCode::bad_tensor, "accessor %d: component type %d not supported",
+                              accessor_index, a.componentType);
+  // Every size is checked against the buffer before it is multiplied (no overflow on hostile counts).
+  const std::size_t size = buffer.data.size();
+  if (view.byteOffset > size || view.byteLength > size - view.byteOffset || a.byteOffset > view.byteLength ||
+      a.count > size)
+    return upe::Status::error(upe::ErrorCode::truncated, "accessor %d reads past its buffer", accessor_index);
   const std::size_t begin = view.byteOffset + a.byteOffset;
   const std::size_t need = a.count == 0 ? 0
                                         : begin + (a.count - 1) * static_cast<std::size_t>(stride) +
                                               static_cast<std::size_t>(components * comp_size);
-  if (need > buffer.data.size() || need > view.byteOffset + view.byteLength)
+  if (need > size || need > view.byteOffset + view.byteLength)
     return upe::Status::error(upe::ErrorCode::truncated, "accessor %d reads past its buffer", accessor_index);
   out.resize(a.count * static_cast<std::size_t>(components));
   for (std::size_t i = 0; i < a.count; ++i) {
@@ -200,12 +282,50 @@ inline bool skip_image(tinygltf::Image*, const int, std::string*, std::string*, 
   return out;
 }
 
-// parent[node], -1 for a node that is nobody's child.
+// parent[node], -1 for a node that is nobody's child (children out of range
+// are skipped; check_node_tree reports them).
 [[nodiscard]] inline std::vector<int> node_parents(const tinygltf::Model& model) {
   std::vector<int> parent(model.nodes.size(), -1);
   for (std::size_t i = 0; i < model.nodes.size(); ++i)
-    for (int c : model.nodes[i].children) parent[static_cast<std::size_t>(c)] = static_cast<int>(i);
+    for (int c : model.nodes[i].children)
+      if (c >= 0 && static_cast<std::size_t>(c) < parent.size())
+        parent[static_cast<std::size_t>(c)] = static_cast<int>(i);
   return parent;
+}
+
+// The node hierarchy must be a forest (glTF 2.0 section 3.5.3): children in
+// range, no node its own child, no node with two parents, no cycle.
+[[nodiscard]] inline upe::Status check_node_tree(const tinygltf::Model& model) {
+  const std::size_t n = model.nodes.size();
+  std::vector<int> parent(n, -1);
+  for (std::size_t i = 0; i < n; ++i)
+    for (int c : model.nodes[i].children) {
+      if (c < 0 || static_cast<std::size_t>(c) >= n)
+        return upe::Status::error(upe::ErrorCode::bad_skeleton, "node %zu has child %d, which does not exist", i, c);
+      if (static_cast<std::size_t>(c) == i)
+        return upe::Status::error(upe::ErrorCode::bad_skeleton, "node %zu is its own child", i);
+      if (parent[static_cast<std::size_t>(c)] >= 0)
+        return upe::Status::error(upe::ErrorCode::bad_skeleton,
+                                  "node %d has two parents (%d and %zu): the node hierarchy is not a tree", c,
+                                  parent[static_cast<std::size_t>(c)], i);
+      parent[static_cast<std::size_t>(c)] = static_cast<int>(i);
+    }
+  // With one parent per node, a node that does not reach a root in n steps is on a cycle.
+  std::vector<char> reaches_root(n, 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    std::size_t steps = 0;
+    int a = static_cast<int>(i);
+    while (a >= 0 && !reaches_root[static_cast<std::size_t>(a)] && steps <= n) {
+      a = parent[static_cast<std::size_t>(a)];
+      ++steps;
+    }
+    if (steps > n)
+      return upe::Status::error(upe::ErrorCode::bad_skeleton, "node %zu is on a cycle of the node hierarchy", i);
+    for (int b = static_cast<int>(i); b >= 0 && !reaches_root[static_cast<std::size_t>(b)];
+         b = parent[static_cast<std::size_t>(b)])
+      reaches_root[static_cast<std::size_t>(b)] = 1;
+  }
+  return upe::Status::ok();
 }
 
 // The reference: world matrix of every node, a plain glm::mat4 chain over the
@@ -219,9 +339,9 @@ inline bool skip_image(tinygltf::Image*, const int, std::string*, std::string*, 
   // Parents are resolved first by walking up; node trees are shallow.
   for (std::size_t i = 0; i < model.nodes.size(); ++i) {
     std::vector<int> chain;
-    for (int n = static_cast<int>(i); n >= 0 && !done[static_cast<std::size_t>(n)];
+    for (int n = static_cast<int>(i); n >= 0 && !done[static_cast<std::size_t>(n)] && chain.size() <= parent.size();
          n = parent[static_cast<std::size_t>(n)])
-      chain.push_back(n);
+      chain.push_back(n);  // bounded: a cycle (see check_node_tree) cannot hang
     for (auto it = chain.rbegin(); it != chain.rend(); ++it) {
       const std::size_t n = static_cast<std::size_t>(*it);
       const glm::dmat4 local(locals[n].to_matrix());
@@ -276,8 +396,25 @@ struct Similarity {
 [[nodiscard]] inline upe::Status node_similarity(const tinygltf::Model& model, const NodeLocal& l, int node,
                                                  Similarity& out) {
   char what[160];
-  std::snprintf(what, sizeof(what), "node %d ('%s')", node, model.nodes[static_cast<std::size_t>(node)].name.c_str());
-  if (l.has_matrix) return decompose_similarity(l.matrix, out, what);
+  std::snprintf(what, sizeof(what), "node %d ('%.100s')", node,
+                model.nodes[static_cast<std::size_t>(node)].name.c_str());
+  if (l.has_matrix) {
+    for (int k = 0; k < 16; ++k)
+      if (!std::isfinite(glm::value_ptr(l.matrix)[k]))
+        return upe::Status::error(upe::ErrorCode::non_finite, "%s has a non-finite matrix", what);
+    if (std::abs(l.matrix[0][3]) > 1e-6f || std::abs(l.matrix[1][3]) > 1e-6f || std::abs(l.matrix[2][3]) > 1e-6f ||
+        std::abs(l.matrix[3][3] - 1.0f) > 1e-6f)
+      return upe::Status::error(upe::ErrorCode::invalid_argument, "%s has a projective matrix (last row not 0 0 0 1)",
+                                what);
+    return decompose_similarity(l.matrix, out, what);
+  }
+  for (int k = 0; k < 3; ++k)
+    if (!std::isfinite(l.t[k]) || !std::isfinite(l.s[k]))
+      return upe::Status::error(upe::ErrorCode::non_finite, "%s has a non-finite translation or scale", what);
+  if (!std::isfinite(l.q.w) || !std::isfinite(l.q.x) || !std::isfinite(l.q.y) || !std::isfinite(l.q.z))
+    return upe::Status::error(upe::ErrorCode::non_finite, "%s has a non-finite rotation", what);
+  if (!(glm::dot(l.q, l.q) > 1e-12f))
+    return upe::Status::error(upe::ErrorCode::invalid_argument, "%s has a zero-length rotation quaternion", what);
   const float smax = std::max(std::abs(l.s.x), std::max(std::abs(l.s.y), std::abs(l.s.z)));
   const float smin = std::min(l.s.x, std::min(l.s.y, l.s.z));
   if (!(smin > 0.0f) || (smax - smin) > kUniformScaleTol * smax)
@@ -335,11 +472,39 @@ struct Similarity {
   if (skin_index < 0 || skin_index >= static_cast<int>(model.skins.size()))
     return upe::Status::error(upe::ErrorCode::invalid_argument, "skin %d does not exist", skin_index);
   const tinygltf::Skin& skin = model.skins[static_cast<std::size_t>(skin_index)];
+  out = SkinSkeleton{};
+  if (skin.joints.empty()) return upe::Status::error(upe::ErrorCode::bad_skeleton, "skin %d has no joints", skin_index);
+  if (skin.joints.size() > static_cast<std::size_t>(upe::Skeleton::kMaxJoints))
+    return upe::Status::error(upe::ErrorCode::too_many_joints, "skin %d has %zu joints, the maximum is %d", skin_index,
+                              skin.joints.size(), upe::Skeleton::kMaxJoints);
+  UPE_TRY(check_node_tree(model));
   std::vector<char> is_joint(model.nodes.size(), 0);
-  for (int j : skin.joints) is_joint[static_cast<std::size_t>(j)] = 1;
+  for (int j : skin.joints) {
+    if (j < 0 || static_cast<std::size_t>(j) >= model.nodes.size())
+      return upe::Status::error(upe::ErrorCode::bad_skeleton, "skin %d lists joint node %d, which does not exist",
+                                skin_index, j);
+    if (is_joint[static_cast<std::size_t>(j)])
+      return upe::Status::error(upe::ErrorCode::bad_skeleton, "skin %d lists node %d twice", skin_index, j);
+    is_joint[static_cast<std::size_t>(j)] = 1;
+  }
+  if (skin.inverseBindMatrices >= 0) {  // optional in glTF (identity when absent); checked when present
+    std::vector<float> ibm;
+    int comps = 0;
+    const upe::Status st = read_floats(model, skin.inverseBindMatrices, ibm, comps);
+    if (!st)
+      return upe::Status::error(upe::ErrorCode::bad_tensor, "skin %d: inverse bind matrices unreadable: %s", skin_index,
+                                st.message());
+    if (comps != 16 || ibm.size() != skin.joints.size() * 16u)
+      return upe::Status::error(upe::ErrorCode::size_mismatch,
+                                "skin %d: %zu inverse bind matrix values for %zu joints (want MAT4 per joint)",
+                                skin_index, ibm.size(), skin.joints.size());
+    for (float v : ibm)
+      if (!std::isfinite(v))
+        return upe::Status::error(upe::ErrorCode::non_finite, "skin %d has a non-finite inverse bind matrix",
+                                  skin_index);
+  }
   const std::vector<int> parent = node_parents(model);
 
-  out = SkinSkeleton{};
   std::vector<int> upe_index(model.nodes.size(), -1);
   // Depth-first over every tree of the file (scene roots first in file order).
   std::vector<int> stack;
@@ -379,9 +544,14 @@ struct Similarity {
 // Every keyframe time of every channel of the animation, sorted, unique.
 [[nodiscard]] inline upe::Status keyframe_times(const tinygltf::Model& model, int anim_index,
                                                 std::vector<float>& times) {
+  if (anim_index < 0 || anim_index >= static_cast<int>(model.animations.size()))
+    return upe::Status::error(upe::ErrorCode::invalid_argument, "animation %d does not exist", anim_index);
   const tinygltf::Animation& anim = model.animations[static_cast<std::size_t>(anim_index)];
   times.clear();
   for (const tinygltf::AnimationChannel& ch : anim.channels) {
+    if (ch.sampler < 0 || ch.sampler >= static_cast<int>(anim.samplers.size()))
+      return upe::Status::error(upe::ErrorCode::bad_tensor, "animation %d: sampler %d does not exist", anim_index,
+                                ch.sampler);
     std::vector<float> in;
     int comps = 0;
     UPE_TRY(read_floats(model, anim.samplers[static_cast<std::size_t>(ch.sampler)].input, in, comps));
@@ -411,8 +581,13 @@ struct Similarity {
 // last key a channel holds its end value. "weights" channels are ignored.
 [[nodiscard]] inline upe::Status sample_animation(const tinygltf::Model& model, int anim_index, float time,
                                                   std::vector<NodeLocal>& locals) {
+  if (anim_index < 0 || anim_index >= static_cast<int>(model.animations.size()))
+    return upe::Status::error(upe::ErrorCode::invalid_argument, "animation %d does not exist", anim_index);
   const tinygltf::Animation& anim = model.animations[static_cast<std::size_t>(anim_index)];
   for (const tinygltf::AnimationChannel& ch : anim.channels) {
+    if (ch.sampler < 0 || ch.sampler >= static_cast<int>(anim.samplers.size()))
+      return upe::Status::error(upe::ErrorCode::bad_tensor, "animation %d: sampler %d does not exist", anim_index,
+                                ch.sampler);
     int width = 0;
     if (ch.target_path == "translation" || ch.target_path == "scale")
       width = 3;
