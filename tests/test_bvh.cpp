@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "clip_fk.hpp"
 #include "upe/fk.hpp"
 #include "upe/io/bvh.hpp"
 
@@ -67,21 +68,7 @@ Loaded load(const std::string& name, const upe::BvhOptions& opt = {}) {
   return l;
 }
 
-// World positions of every frame, through FkJob.
-std::vector<glm::vec3> run_fk(const Loaded& l) {
-  std::vector<glm::vec3> pos(l.motion.local_rotations.size());
-  upe::FkJob job;
-  job.skeleton = &l.skel;
-  job.batch = l.motion.frame_count;
-  job.local_rotations = l.motion.local_rotations;
-  job.root_translations = l.motion.root_translations;
-  job.local_translations = l.motion.local_translations;
-  job.world_positions = pos;
-  const upe::Status s = job.run();
-  INFO(std::string(s.message()));
-  REQUIRE(s.is_ok());
-  return pos;
-}
+std::vector<glm::vec3> run_fk(const Loaded& l) { return upe_test::clip_world_positions(l.skel, l.motion); }
 
 std::vector<glm::vec3> rest_fk(const upe::Skeleton& skel) {
   std::vector<glm::quat> rot(skel.rest_rotations);

@@ -16,6 +16,7 @@
 #include <glm/mat3x3.hpp>
 #include <glm/vec3.hpp>
 
+#include "clip_fk.hpp"
 #include "upe/fk.hpp"
 #include "upe/io/bvh.hpp"
 #include "upe/motion.hpp"
@@ -261,21 +262,7 @@ Read read_ok(const std::string& text, const upe::BvhOptions& opt = {}) {
   return r;
 }
 
-// World positions of every frame through FkJob, frame-major.
-std::vector<glm::vec3> world(const Read& r) {
-  std::vector<glm::vec3> pos(r.motion.local_rotations.size());
-  upe::FkJob job;
-  job.skeleton = &r.skel;
-  job.batch = r.motion.frame_count;
-  job.local_rotations = r.motion.local_rotations;
-  job.root_translations = r.motion.root_translations;
-  job.local_translations = r.motion.local_translations;
-  job.world_positions = pos;
-  const upe::Status s = job.run();
-  INFO(std::string(s.message()));
-  REQUIRE(s.is_ok());
-  return pos;
-}
+std::vector<glm::vec3> world(const Read& r) { return upe_test::clip_world_positions(r.skel, r.motion); }
 
 float max_distance(const std::vector<glm::vec3>& a, const std::vector<glm::vec3>& b) {
   REQUIRE(a.size() == b.size());

@@ -19,6 +19,8 @@ import pytest
 from upe_train import bvh, conventions, inspect
 from upe_train.conventions import ConventionError
 
+from cpp_tools import find_tool
+
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 TEST_DATA = os.path.join(REPO, "tests", "data")
 SHARED = os.path.join(REPO, "..", "shared", "data")
@@ -254,14 +256,7 @@ def test_bvh_reader_refuses(text, what):
 # Parity with the C++ reader
 
 def _inspect_binary():
-    env = os.environ.get("UPE_INSPECT")
-    if env:
-        return env if os.path.isfile(env) else None
-    for rel in ("build-ci/gcc-native/examples/upe-inspect", "build/examples/upe-inspect"):
-        p = os.path.join(REPO, rel)
-        if os.path.isfile(p) and os.access(p, os.X_OK):
-            return p
-    return None
+    return find_tool("upe-inspect", "UPE_INSPECT")
 
 
 def _asf_for(amc):

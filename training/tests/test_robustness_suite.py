@@ -25,6 +25,7 @@ sys.path.insert(0, TRAINING)
 
 import make_variants  # noqa: E402
 import robustness_suite  # noqa: E402
+from cpp_tools import find_tool  # noqa: E402
 
 SHARED = os.path.join(REPO, "..", "shared", "data", "cmu_mocap")
 # Held-out takes (training/split_manifest.json "test") of three conventions.
@@ -37,14 +38,7 @@ FRAMES = 90
 
 
 def _binary():
-    env = os.environ.get("UPE_RETARGET")
-    if env:
-        return env if os.path.isfile(env) else None
-    for rel in ("build-ci/gcc-native/examples/upe-retarget", "build/examples/upe-retarget"):
-        p = os.path.join(REPO, rel)
-        if os.path.isfile(p) and os.access(p, os.X_OK):
-            return p
-    return None
+    return find_tool("upe-retarget", "UPE_RETARGET")
 
 
 @pytest.fixture(scope="module")
