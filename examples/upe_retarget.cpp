@@ -20,9 +20,13 @@
 // models/ ships m21 both as f32 and bf16). The target's own rest offsets (its
 // proportions) are used by the IK network and the refiner. A BVH output is
 // written in the target file's own units and axes (--upe-space: upe's).
-// A target without a module (every glTF character shipped in tests/data: their
-// modules in models/ are in the bind-pose form of MODULE_CONTRACT.md 3.1, which
-// this tool does not convert yet; any other rig) is decoded through the anchor: its joints are mapped to the
+// A glTF target whose character module (the bind-pose form of
+// MODULE_CONTRACT.md 3.1, models/<character>_bf16.upew) matches its skin by
+// joint names and bind geometry (upe/retarget/gltf_module.hpp) is decoded
+// through that module (g, r and the refiner on the module's SKEL, the
+// character's bind proportions) and each frame converted to the skin's node
+// rotations (and the translations of re-parented feet). A target without a
+// module (any other rig) is decoded through the anchor: its joints are mapped to the
 // anchor joints by name (joint_map.hpp's patterns plus --map / --map-file
 // overrides), the pose decoder runs under the character's proportions and the
 // gradient IK refiner solves the character's rotations and root translation
@@ -51,6 +55,8 @@
 #endif
 #include "upe/io/bvh.hpp"
 #include "upe/io/bvh_writer.hpp"
+#include "upe/retarget/gltf_module.hpp"
+#include "upe/retarget/humanoid_map.hpp"
 #include "upe/retarget/joint_map.hpp"
 #include "upe/retarget/mapped_target.hpp"
 #include "upe/retarget/preset.hpp"
@@ -130,6 +136,135 @@ void print_conventions(const char* role, const std::string& file, const upe::con
               c.facing_cue);
   std::printf("  unit %s, %.6g m per file unit (median height %.4g file units, standing %.4g, pelvis %.4g)\n",
               c.unit_name, c.scale, c.source_height, c.standing_height, c.pelvis_height);
+}
+
+#if UPE_WITH_GLTF
+// The skin's bind pose per skin joint (W_j = M IBM_j^-1, M = the world matrix
+// of joint 0's non-joint ancestors; MODULE_CONTRACT.md 3.1): what a glTF
+// character module is matched against and converted with.
+upe::Status skin_bind_pose(const upe_example::GltfCharacter& ch, std::vector<glm::vec3>& pos,
+                           std::vector<glm::quat>& rot) {
+  namespace g = upe_test::gltf;
+  const tinygltf::Model& model = ch.model;
+  const tinygltf::Skin& skin = model.skins[static_cast<std::size_t>(ch.skin_index)];
+  std::vector<float> ibm;
+  int comps = 16;
+  if (skin.inverseBindMatrices >= 0) UPE_TRY(g::read_floats(model, skin.inverseBindMatrices, ibm, comps));
+  if (comps != 16 || (!ibm.empty() && ibm.size() != 16 * skin.joints.size()))
+    return upe::Status::error(upe::ErrorCode::bad_tensor, "inverse bind matrices: %zu floats for %zu joints",
+                              ibm.size(), skin.joints.size());
+  const std::vector<glm::dmat4> world = g::world_matrices(model, g::rest_locals(model));
+  const int a = g::node_parents(model)[static_cast<std::size_t>(ch.skin.joint_nodes[0])];
+  const glm::dmat4 M = a >= 0 ? world[static_cast<std::size_t>(a)] : glm::dmat4(1.0);
+  const std::size_t J = ch.skin.joint_nodes.size();
+  pos.resize(J);
+  rot.resize(J);
+  for (std::size_t j = 0; j < J; ++j) {
+    std::size_t k = 0;
+    while (k < skin.joints.size() && skin.joints[k] != ch.skin.joint_nodes[j]) ++k;
+    glm::dmat4 inv(1.0);
+    if (!ibm.empty())
+      for (int c = 0; c < 16; ++c)
+        glm::value_ptr(inv)[c] = static_cast<double>(ibm[16 * k + static_cast<std::size_t>(c)]);
+    const glm::dmat4 W = M * glm::inverse(inv);
+    pos[j] = glm::vec3(W[3]);
+    const glm::dmat3 R(glm::normalize(glm::dvec3(W[0])), glm::normalize(glm::dvec3(W[1])),
+                       glm::normalize(glm::dvec3(W[2])));
+    rot[j] = glm::normalize(glm::quat(glm::mat3(R)));
+  }
+  return upe::Status::ok();
+}
+
+// write_gltf_animation writes rotations and joint 0's translation; a glTF
+// module also moves joints whose translation changes (re-parented feet, a
+// node rest that is not the bind pose): their channels are added to the
+// written animation and the file is written again. Node translation = F.q^-1
+// (t / parent scale - F.t) / F.s, the inverse of gltf_character.hpp's folding.
+upe::Status add_translation_channels(upe_example::GltfCharacter& ch, const upe::GltfModuleMap& gm,
+                                     const std::vector<glm::vec3>& translations, int frames, const std::string& path) {
+  namespace g = upe_test::gltf;
+  tinygltf::Model& m = ch.model;
+  if (m.animations.size() != 1 || m.animations[0].samplers.empty())
+    return upe::Status::error(upe::ErrorCode::invalid_argument, "no written animation to add translations to");
+  const std::size_t J = ch.skin.joint_nodes.size(), F = static_cast<std::size_t>(frames);
+  const std::vector<g::NodeLocal> rest = g::rest_locals(m);
+  const std::vector<glm::dmat4> world = g::world_matrices(m, rest);
+  tinygltf::Animation& anim = m.animations[0];
+  const int input = anim.samplers[0].input;
+  bool any = false;
+  for (std::size_t j = 1; j < J; ++j) {
+    if (!gm.translation_animated(static_cast<int>(j))) continue;
+    g::Similarity folded;
+    for (int f : ch.skin.folded_nodes[j]) {
+      g::Similarity o;
+      UPE_TRY(g::node_similarity(m, rest[static_cast<std::size_t>(f)], f, o));
+      folded = g::compose(folded, o);
+    }
+    const int p = ch.skin.skeleton.parents[j];
+    const float ps =
+        p < 0 ? 1.0f
+              : static_cast<float>(glm::length(
+                    glm::dvec3(world[static_cast<std::size_t>(ch.skin.joint_nodes[static_cast<std::size_t>(p)])][0])));
+    const glm::quat fq = glm::conjugate(folded.q);
+    std::vector<float> t(F * 3);
+    for (std::size_t f = 0; f < F; ++f) {
+      const glm::vec3 v = fq * ((translations[f * J + j] / ps - folded.t) / folded.s);
+      t[3 * f] = v.x;
+      t[3 * f + 1] = v.y;
+      t[3 * f + 2] = v.z;
+    }
+    tinygltf::AnimationSampler smp;
+    smp.input = input;
+    smp.output = upe_example::detail::add_accessor(m, t, TINYGLTF_TYPE_VEC3, F);
+    smp.interpolation = "LINEAR";
+    anim.samplers.push_back(smp);
+    tinygltf::AnimationChannel c;
+    c.sampler = static_cast<int>(anim.samplers.size()) - 1;
+    c.target_node = ch.skin.joint_nodes[j];
+    c.target_path = "translation";
+    anim.channels.push_back(c);
+    any = true;
+  }
+  if (!any) return upe::Status::ok();
+  tinygltf::TinyGLTF writer;
+  const bool binary = upe_example::has_suffix_ci(path, ".glb");
+  if (!writer.WriteGltfSceneToFile(&m, path, true, true, !binary, binary))
+    return upe::Status::error(upe::ErrorCode::io_error, "tinygltf could not write %s", path.c_str());
+  return upe::Status::ok();
+}
+#endif
+
+// The joints of a skeleton without a module, mapped to the anchor by
+// structure, geometry and names (humanoid_map.hpp) in a standing pose: the
+// clip's first frame, else the rest pose. Overrides win. Where the structure
+// cannot be read but the names can (joint_map.hpp), the names decide; `how`
+// says which.
+upe::Status map_body(const upe::Skeleton& s, const upe::Motion* clip, const std::vector<upe::JointNameOverride>& ov,
+                     upe::JointMap& map, std::string& how) {
+  const std::size_t n = s.parents.size();
+  const bool animated = clip != nullptr && clip->frame_count > 0 && clip->joint_count == static_cast<int>(n);
+  std::vector<glm::vec3> world(n);
+  const glm::vec3 root = animated ? clip->root_translations[0] : (n > 0 ? s.rest_translations[0] : glm::vec3(0.0f));
+  upe::FkJob fk{&s,
+                1,
+                animated ? clip->frame_rotations(0) : upe::Span<const glm::quat>(s.rest_rotations),
+                {&root, 1},
+                animated && !clip->local_translations.empty()
+                    ? upe::Span<const glm::vec3>(clip->local_translations.data(), n)
+                    : upe::Span<const glm::vec3>(),
+                world,
+                {}};
+  UPE_TRY(fk.run());
+  const upe::Status st = upe::map_humanoid(s, world, ov, map);
+  if (st) {
+    how = "mapped by structure";
+    return st;
+  }
+  if (upe::map_joints_by_name(s, ov, map)) {
+    how = std::string("mapped by name (") + st.message() + ")";
+    return upe::Status::ok();
+  }
+  return st;
 }
 
 struct StageSum {
@@ -263,6 +398,7 @@ int main(int argc, char** argv) {
   upe::CoreModel core;
   if (auto st = upe::CoreModel::load_file(core_path.c_str(), core, load); !st) return fail(core_path, st);
   std::vector<std::unique_ptr<upe::TopologyModel>> modules;
+  std::vector<upe::GltfBindForm> bind_forms;  // per module: gltf.nodes / bind rotations of a bind-form module
   std::vector<std::unique_ptr<upe::PresetModel>> presets;
   for (const std::string& f : upew_files(models)) {
     std::vector<uint8_t> bytes;
@@ -277,14 +413,17 @@ int main(int argc, char** argv) {
     if (wf.module_kind() != "topology") continue;
     auto m = std::make_unique<upe::TopologyModel>();
     if (auto st = upe::TopologyModel::load(wf, core, *m, load); !st) return fail(f, st);
+    upe::GltfBindForm bf;
+    if (m->gltf_bind_form())
+      if (auto st = upe::GltfBindForm::read(wf, m->joint_count(), bf); !st) return fail(f, st);
+    bind_forms.push_back(std::move(bf));
     modules.push_back(std::move(m));
   }
   // A module is used for a skeleton only when the tree, the joints its names
   // name and the rest geometry agree (skeleton_match.hpp); frames that differ
   // by constant rotations are converted. glTF character modules (bind-pose
-  // form, MODULE_CONTRACT.md 3.1) are not picked: their rotations would need
-  // the bind-pose conversion, so those characters go through the anchor +
-  // refiner like any module-less rig.
+  // form, MODULE_CONTRACT.md 3.1) are not picked here: they are matched to a
+  // glTF target's skin by its bind pose (gltf_module.hpp, below).
   auto pick = [&](const upe::Skeleton& s, const char* role, upe::SkeletonMatch& match) -> const upe::TopologyModel* {
     const upe::TopologyModel* found = nullptr;
     for (const auto& m : modules) {
@@ -299,8 +438,9 @@ int main(int argc, char** argv) {
         continue;
       }
       if (m->gltf_bind_form()) {
-        std::printf("module %s matches but is a glTF bind-pose module (not converted here): decoding without it\n",
-                    m->name().c_str());
+        if (verbose)
+          std::printf("%s: module %s is a glTF bind-pose module: used only for its glTF character's skin\n", role,
+                      m->name().c_str());
         continue;
       }
       if (verbose)
@@ -404,8 +544,10 @@ int main(int argc, char** argv) {
   const upe::PresetModel* sp = nullptr;
   upe::JointMap src_map;
   if (sm == nullptr) {
-    upe::Status ms = upe::map_joints_by_name(src_skel, {}, src_map);
-    if (!ms) return fail(source + " (no module for this skeleton; mapping it to a preset by name)", ms);
+    std::string how;
+    if (auto ms = map_body(src_skel, &full, {}, src_map, how); !ms)
+      return fail(source + " (no module for this skeleton; mapping it to a preset)", ms);
+    if (verbose) std::printf("source: no module; %d joints %s\n", src_map.mapped_count(), how.c_str());
     // The preset that maps the most of the source's joints (its other joints are filled in), the smaller on a tie.
     for (const auto& p : presets)
       if (sp == nullptr || p->mapped(src_map) > sp->mapped(src_map) ||
@@ -448,23 +590,62 @@ int main(int argc, char** argv) {
 #endif
   }
   upe::convention::Resolved tgt_conv;
+  upe::Motion tgt_rest;
   if (!gltf_target) {
-    upe::Motion tgt_rest;
     if (auto st = upe::read_bvh_file(target, tgt_opt, tgt_skel, tgt_rest, nullptr, &tgt_conv); !st)
       return fail(target, st);
     if (verbose) print_conventions("target", target, tgt_conv);
   }
   upe::SkeletonMatch tgt_match;
-  const upe::TopologyModel* tm = pick(tgt_skel, "target", tgt_match);
+  const upe::TopologyModel* tm = nullptr;
+  // A glTF character whose own module (bind-pose form) matches its skin by
+  // joint names and bind geometry is decoded through that module.
+  upe::GltfModuleMap gltf_module;
+  upe::GltfModuleScratch gltf_scratch;
+#if UPE_WITH_GLTF
+  if (gltf_target) {
+    std::vector<glm::vec3> bind_pos;
+    std::vector<glm::quat> bind_rot;
+    if (auto st = skin_bind_pose(character, bind_pos, bind_rot); !st) return fail(target + " (bind pose)", st);
+    for (std::size_t i = 0; i < modules.size() && tm == nullptr; ++i) {
+      if (!modules[i]->gltf_bind_form()) continue;
+      upe::GltfModuleMatch gm;
+      if (auto st = upe::GltfModuleMap::create(*modules[i], bind_forms[i], tgt_skel, {bind_pos, bind_rot}, {},
+                                               gltf_module, gm);
+          !st)
+        return fail(modules[i]->name() + " (glTF module)", st);
+      if (!gm.matches) {
+        if (verbose) std::printf("target: module %s not used: %s\n", modules[i]->name().c_str(), gm.why.c_str());
+        continue;
+      }
+      tm = modules[i].get();
+      if (auto st = gltf_module.create_scratch(gltf_scratch); !st) return fail("glTF module", st);
+      std::printf("target: module %s (glTF bind-pose form)\n", tm->name().c_str());
+      if (verbose)
+        std::printf(
+            "  %d skin joints driven, %d helpers kept at rest, %d re-parented, %d synthesised tips, %d translations "
+            "animated; bind positions within %.3g mm, rotations within %.3g degrees\n",
+            gm.mapped, gm.helpers, gm.reparented, gm.tips, gm.translated,
+            static_cast<double>(gm.worst_position * gm.height * 1000.0f), static_cast<double>(gm.worst_rotation_deg));
+    }
+  }
+#endif
+  const bool via_gltf_module = tm != nullptr;
+  if (tm == nullptr) tm = pick(tgt_skel, "target", tgt_match);
   upe::SubSkeleton tgt_sub;
   if (tm == nullptr) tm = pick_sub(tgt_skel, "target", tgt_sub, tgt_match);
   // The decoder runs on the module's tree (the module-shaped skeleton of a
   // sub-skeleton match) in the module's joint frames (the target's
   // proportions, the module's bone axes); rotations are converted back per frame.
   const upe::Skeleton& tgt_tree = tgt_sub.usable ? tgt_sub.module_shaped : tgt_skel;
+  // A glTF module decodes on its own SKEL (the character's bind pose and proportions).
   const upe::Skeleton tgt_in_module =
-      tm != nullptr && tgt_match.frames_differ ? upe::in_module_frames(tgt_match, tgt_tree) : tgt_tree;
-  std::vector<glm::quat> dec_rot(tgt_tree.parents.size()), sub_scratch(tgt_sub.scratch_size());
+      via_gltf_module
+          ? tm->skeleton()
+          : (tm != nullptr && tgt_match.frames_differ ? upe::in_module_frames(tgt_match, tgt_tree) : tgt_tree);
+  std::vector<glm::quat> dec_rot(via_gltf_module ? static_cast<std::size_t>(tm->joint_count())
+                                                 : tgt_tree.parents.size()),
+      sub_scratch(tgt_sub.scratch_size());
   // A target missing joints inside the module's tree cannot bend where the
   // module bends: its shared joints are refined onto the module-shaped pose.
   upe::IkRefiner file_ik;
@@ -486,6 +667,8 @@ int main(int argc, char** argv) {
   result.frame_time = clip.frame_time;
   result.local_rotations.resize(static_cast<std::size_t>(frames) * jt);
   result.root_translations.resize(static_cast<std::size_t>(frames));
+  // A glTF module's per-frame skin local translations (re-parented feet move in their glTF parent's frame).
+  std::vector<glm::vec3> gltf_translations(via_gltf_module ? static_cast<std::size_t>(frames) * jt : 0);
   StageSum sum;
   double worst_ik = 0.0, mean_ik = 0.0;
   float root_scale = 1.0f;
@@ -512,7 +695,7 @@ int main(int argc, char** argv) {
   upe::RetargetContext dec;
   upe::MappedTargetContext mdec;
   if (tm != nullptr) {
-    target_kind = "module " + tm->name();
+    target_kind = "module " + tm->name() + (via_gltf_module ? " (glTF bind-pose form)" : "");
     upe::RetargetOptions opt = eopt;
     opt.refine = refine;
     if (auto st = upe::RetargetContext::create(core, nullptr, tm, 1, opt, dec, nullptr, &tgt_in_module); !st)
@@ -523,9 +706,10 @@ int main(int argc, char** argv) {
   } else {
     std::vector<upe::JointNameOverride> ov;
     for (const auto& o : overrides) ov.push_back({o.first, o.second});
-    if (auto st = upe::map_joints_by_name(tgt_skel, ov, map); !st)
-      return fail(target + " (no module for this skeleton; mapping its joints to the anchor by name)", st);
-    target_kind = "no module: anchor + refiner, " + std::to_string(map.mapped_count()) + " joints mapped by name";
+    std::string how;
+    if (auto st = map_body(tgt_skel, gltf_target ? nullptr : &tgt_rest, ov, map, how); !st)
+      return fail(target + " (no module for this skeleton; mapping its joints to the anchor)", st);
+    target_kind = "no module: anchor + refiner, " + std::to_string(map.mapped_count()) + " joints " + how;
     upe::MappedTargetOptions mopt;
     mopt.measure_timing = true;
     mopt.foot_contacts = contacts;
@@ -547,7 +731,7 @@ int main(int argc, char** argv) {
       return fail("encode", st);
     sum.add(sm != nullptr ? enc.timing() : penc.timing());
     upe::Span<glm::quat> rot(result.local_rotations.data() + static_cast<std::size_t>(f) * jt, jt);
-    const upe::Span<glm::quat> dec_out = tgt_sub.usable ? upe::Span<glm::quat>(dec_rot) : rot;
+    const upe::Span<glm::quat> dec_out = tgt_sub.usable || via_gltf_module ? upe::Span<glm::quat>(dec_rot) : rot;
     upe::Span<glm::vec3> root_out(&result.root_translations[static_cast<std::size_t>(f)], 1);
     const upe::Span<const upe::RootMotion> mspan(&m, 1);
     const upe::Span<const upe::RootFrame> fspan(&fr, 1);
@@ -555,6 +739,13 @@ int main(int argc, char** argv) {
                                 : mdec.decode(latent, mspan, rot, root_out, 1, fspan);
         !st)
       return fail("decode", st);
+    if (via_gltf_module)
+      if (auto st =
+              gltf_module.to_skin(dec_rot, root_out[0], rot,
+                                  upe::Span<glm::vec3>(gltf_translations.data() + static_cast<std::size_t>(f) * jt, jt),
+                                  root_out[0], gltf_scratch);
+          !st)
+        return fail("glTF module to skin", st);
     if (tm != nullptr && tgt_match.frames_differ)
       if (auto st = upe::to_file_frames(tgt_match, tgt_tree.parents, dec_out); !st) return fail("target frames", st);
     if (tgt_sub.usable)
@@ -580,6 +771,9 @@ int main(int argc, char** argv) {
   if (gltf_target) {
 #if UPE_WITH_GLTF
     if (auto st = upe_example::write_gltf_animation(character, result, out, "upe_retarget"); !st) return fail(out, st);
+    if (via_gltf_module)
+      if (auto st = add_translation_channels(character, gltf_module, gltf_translations, frames, out); !st)
+        return fail(out, st);
 #endif
   } else if (upe_space) {
     if (auto st = upe::write_bvh_file(out, tgt_skel, result); !st) return fail(out, st);
@@ -636,7 +830,8 @@ int main(int argc, char** argv) {
     rows[1].skeleton = &tgt_skel;
     rows[1].world.resize(jt * static_cast<std::size_t>(frames));
     rows[1].frame_time = clip.frame_time;
-    upe::FkJob ft{&tgt_skel, frames, result.local_rotations, result.root_translations, {}, rows[1].world, {}};
+    upe::FkJob ft{&tgt_skel,     frames, result.local_rotations, result.root_translations, gltf_translations,
+                  rows[1].world, {}};
     if (auto st = ft.run(); !st) return fail("target FK", st);
     const std::string title = "UPE RETARGET  " + source.substr(source.find_last_of('/') + 1) + " -> " + tname;
     if (auto st = upe_example::write_contact_sheet(sheet, rows, frames, columns, title); !st) return fail(sheet, st);
