@@ -45,6 +45,17 @@ if(UPE_BUILD_TESTS AND EXISTS ${PROJECT_SOURCE_DIR}/models/cmu_mb_bf16.upew)
                    --frames 30 --to ${PROJECT_SOURCE_DIR}/tests/data/gltf/CesiumMan.glb
                    --map-file ${PROJECT_SOURCE_DIR}/examples/data/CesiumMan.map -o upe_retarget_test.glb
                    --sheet upe_retarget_test.png --models ${PROJECT_SOURCE_DIR}/models)
+  # A quadruped (Fox.glb's walk as a BVH) is refused both ways with a clear error, never retargeted.
+  add_test(NAME upe_retarget_refuses_a_quadruped_source
+           COMMAND upe_retarget ${PROJECT_SOURCE_DIR}/tests/data/bvh/fox_walk.bvh --to
+                   ${PROJECT_SOURCE_DIR}/tests/data/bvh/m21_walk.bvh -o upe_retarget_fox.bvh --models
+                   ${PROJECT_SOURCE_DIR}/models)
+  add_test(NAME upe_retarget_refuses_a_quadruped_target
+           COMMAND upe_retarget ${PROJECT_SOURCE_DIR}/tests/data/bvh/m21_walk.bvh --to
+                   ${PROJECT_SOURCE_DIR}/tests/data/bvh/fox_walk.bvh -o upe_retarget_fox.bvh --models
+                   ${PROJECT_SOURCE_DIR}/models)
+  set_tests_properties(upe_retarget_refuses_a_quadruped_source upe_retarget_refuses_a_quadruped_target
+                       PROPERTIES PASS_REGULAR_EXPRESSION "no module for this skeleton.*map_humanoid: (not a biped|no arms)")
   add_test(NAME upe_retarget_bvh
            COMMAND upe_retarget ${PROJECT_SOURCE_DIR}/examples/data/cmu_mb_walk_02_01.bvh --start 1 --step 4
                    --frames 30 --to ${PROJECT_SOURCE_DIR}/tests/data/bvh/m21_walk.bvh -o upe_retarget_test.bvh
