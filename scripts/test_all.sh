@@ -2,7 +2,8 @@
 # Sets up a fresh Debian machine and runs every test upe has:
 #   gcc build (native ISA) + ctest, clang build + ctest, ASan+UBSan build + ctest,
 #   scalar reference kernels forced + ctest, AVX2 build + ctest, AArch64 NEON build + ctest under qemu,
-#   the three ways to consume the library, Python tests, clang-format check.
+#   upe-retarget's .glb output through the Khronos glTF-Validator (node + npm gltf-validator),
+#   libFuzzer harnesses, the three ways to consume the library, Python tests, clang-format check.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$(pwd)
@@ -21,6 +22,26 @@ build_and_test() {  # name, then extra cmake arguments
 }
 
 build_and_test gcc-native
+
+stage "glTF-Validator: upe-retarget's .glb onto every humanoid in tests/data/gltf (0 errors, nothing lost)"
+# Khronos glTF-Validator from npm, installed once into the build area (reused when present).
+gltf_validator_version=2.0.0-dev.3.10
+if [ ! -f build-ci/npm/node_modules/gltf-validator/package.json ]; then
+  npm install --prefix build-ci/npm --no-audit --no-fund --silent "gltf-validator@$gltf_validator_version" >/dev/null
+fi
+mkdir -p build-ci/gltf-validator
+# iP_greenman is not in the list: its skin has no elbows or ankles (hand_L hangs off the body), so it does not map.
+for rig in CesiumMan RiggedFigure Quaternius_Robot Quaternius_Wizard Stamenov_girl; do
+  map=()  # tests/data/maps/<rig>.map: the joints the name rules do not find yet
+  [ -f "tests/data/maps/$rig.map" ] && map=(--map-file "tests/data/maps/$rig.map")
+  build-ci/gcc-native/examples/upe-retarget examples/data/cmu_mb_walk_02_01.bvh --start 1 --step 4 --frames 30 \
+    --to "tests/data/gltf/$rig.glb" "${map[@]}" --models models -o "build-ci/gltf-validator/$rig.glb" >/dev/null
+  NODE_PATH="$root/build-ci/npm/node_modules" node tests/gltf_validate.js "build-ci/gltf-validator/$rig.glb" \
+    --same-as "tests/data/gltf/$rig.glb"
+done
+# write_gltf_animation onto a joint with a matrix (RiggedSimple's root), written by upe_tests (test_gltf_hostile.cpp).
+NODE_PATH="$root/build-ci/npm/node_modules" node tests/gltf_validate.js \
+  build-ci/gcc-native/tests/gltf_writer_matrix_joint.glb --same-as tests/data/gltf/RiggedSimple.glb
 build_and_test clang -DCMAKE_CXX_COMPILER=clang++
 build_and_test asan-ubsan -DUPE_SANITIZE=address,undefined -DCMAKE_BUILD_TYPE=Debug
 build_and_test scalar -DUPE_FORCE_SCALAR=ON
@@ -36,16 +57,20 @@ build_and_test aarch64-neon -DCMAKE_TOOLCHAIN_FILE=cmake/aarch64-linux-gnu.cmake
 stage "fuzzing: libFuzzer + ASan + UBSan, ${UPE_FUZZ_SECONDS:-60} s per harness"
 cmake -S . -B build-ci/fuzz -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo -DUPE_BUILD_FUZZERS=ON \
   -DUPE_BUILD_TESTS=OFF -DUPE_BUILD_BENCHMARKS=OFF -DUPE_BUILD_EXAMPLES=OFF >/dev/null
-cmake --build build-ci/fuzz -j"$jobs" --target fuzz_weights fuzz_bvh fuzz_asf_amc fuzz_skeleton
+cmake --build build-ci/fuzz -j"$jobs" --target fuzz_weights fuzz_bvh fuzz_asf_amc fuzz_skeleton fuzz_gltf
 # Seeds are the test fixtures; an ASF/AMC seed is "ASF \0 AMC" (see fuzz/fuzz_asf_amc.cpp).
 mkdir -p build-ci/fuzz/seeds-asf_amc
 for pair in "01.asf 01_01_f600-618.amc" "131-dance.asf 131_04-dance_f100-119.amc"; do
   set -- $pair
   { cat "tests/data/asf_amc/$1"; printf '\0'; cat "tests/data/asf_amc/$2"; } >"build-ci/fuzz/seeds-asf_amc/$1.seed"
 done
+# glTF seeds: the small rigs (the large Quaternius files only slow every execution down).
+mkdir -p build-ci/fuzz/seeds-gltf
+cp tests/data/gltf/{RiggedSimple,RiggedFigure,Stamenov_girl,iP_greenman}.glb build-ci/fuzz/seeds-gltf/
 declare -A seeds=([weights]="$root/tests/data/weights" [bvh]="$root/tests/data/bvh"
-                  [asf_amc]="$root/build-ci/fuzz/seeds-asf_amc" [skeleton]="$root/fuzz/seeds/skeleton")
-for harness in weights bvh asf_amc skeleton; do
+                  [asf_amc]="$root/build-ci/fuzz/seeds-asf_amc" [skeleton]="$root/fuzz/seeds/skeleton"
+                  [gltf]="$root/build-ci/fuzz/seeds-gltf")
+for harness in weights bvh asf_amc skeleton gltf; do
   # New inputs go to a scratch folder; seeds and regressions are only read.
   # A crash leaves crash-* in build-ci/fuzz and fails here: add it to fuzz/regressions/$harness.
   dirs=("${seeds[$harness]}")

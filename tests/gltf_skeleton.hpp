@@ -583,6 +583,8 @@ struct Similarity {
                                                   std::vector<NodeLocal>& locals) {
   if (anim_index < 0 || anim_index >= static_cast<int>(model.animations.size()))
     return upe::Status::error(upe::ErrorCode::invalid_argument, "animation %d does not exist", anim_index);
+  if (!std::isfinite(time))
+    return upe::Status::error(upe::ErrorCode::non_finite, "sample_animation: time is not finite");
   const tinygltf::Animation& anim = model.animations[static_cast<std::size_t>(anim_index)];
   for (const tinygltf::AnimationChannel& ch : anim.channels) {
     if (ch.sampler < 0 || ch.sampler >= static_cast<int>(anim.samplers.size()))
@@ -609,6 +611,11 @@ struct Similarity {
       return upe::Status::error(upe::ErrorCode::bad_tensor,
                                 "animation %d channel on node %d: %zu keys but %zu output values of width %d",
                                 anim_index, ch.target_node, keys, outv.size(), out_comps);
+    for (std::size_t i = 0; i < keys; ++i)  // glTF: finite, strictly increasing (the search below relies on it)
+      if (!std::isfinite(in[i]) || (i > 0 && !(in[i] > in[i - 1])))
+        return upe::Status::error(upe::ErrorCode::bad_tensor,
+                                  "animation %d channel on node %d: key times not finite and strictly increasing",
+                                  anim_index, ch.target_node);
     // value(k): the keyframe value; tangent(k, 0|2): in/out tangent (cubic only).
     auto elem = [&](std::size_t k, std::size_t slot) {
       const std::size_t base = (k * per_key + (cubic ? slot : 0u)) * static_cast<std::size_t>(width);

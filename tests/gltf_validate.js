@@ -66,10 +66,18 @@ async function validateOne(file, reference) {
   const is = report.issues;
   let ok = is.numErrors === 0 && (maxWarnings < 0 || is.numWarnings <= maxWarnings);
   console.log(`${file}: ${is.numErrors} errors, ${is.numWarnings} warnings, ${is.numInfos} infos, ${is.numHints} hints`);
+  const warnings = new Map();  // code -> [count, first message]: repeated warnings are one line
   for (const m of is.messages) {
-    if (m.severity > 1) continue;  // 0 error, 1 warning, 2 info, 3 hint
-    console.log(`  ${m.severity === 0 ? 'error' : 'warning'} ${m.code} at ${m.pointer || '-'}: ${m.message}`);
+    if (m.severity === 0) {  // 0 error, 1 warning, 2 info, 3 hint
+      console.log(`  error ${m.code} at ${m.pointer || '-'}: ${m.message}`);
+    } else if (m.severity === 1) {
+      const w = warnings.get(m.code);
+      if (w) ++w[0];
+      else warnings.set(m.code, [1, m]);
+    }
   }
+  for (const [code, [count, m]] of warnings)
+    console.log(`  warning ${code}${count > 1 ? ` (x${count}, first)` : ''} at ${m.pointer || '-'}: ${m.message}`);
   if (reference) {
     const got = counts(gltfJson(bytes));
     for (const k of kCounted) {
