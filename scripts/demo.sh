@@ -3,10 +3,12 @@
 #
 #   1. a held-out CMU walk (examples/data/cmu_mb_walk_02_01.bvh, Motionbuilder-friendly skeleton,
 #      38 joints, 120 Hz; played at 30 Hz) onto the rigged glTF character tests/data/gltf/CesiumMan.glb
-#      (no module of its own: joints mapped by name with examples/data/CesiumMan.map, anchor decoded
-#      under its proportions, gradient IK refiner) -> an animated .glb;
-#   2. the same take onto another BVH skeleton (tests/data/bvh/m21_walk.bvh's 26-joint rig; through
-#      its module when models/ has one, else mapped by name like the glTF character) -> .bvh;
+#      through its own module (models/CesiumMan_bf16.upew, matched to the skin by names and bind pose;
+#      no map file) -> an animated .glb;
+#   2. the same take onto tests/data/gltf/Stamenov_girl.glb, another rig with other joint names, also
+#      with no map file -> .glb;
+#   3. the same take onto another BVH skeleton (tests/data/bvh/m21_walk.bvh's 26-joint rig, through its
+#      module) -> .bvh in that file's own units and axes;
 #   each prints the per-stage time per frame and writes a PNG contact sheet (source and target
 #   skeletons side by side over six frames).
 #
@@ -25,12 +27,16 @@ mkdir -p "$out"
 src=examples/data/cmu_mb_walk_02_01.bvh
 bin=build-demo/examples/upe-retarget
 # Frame 0 of the take is a synthetic T-pose: start at 1; every 4th frame = 30 Hz.
-echo "== 1. $src -> CesiumMan (glTF)"
-"$bin" "$src" --start 1 --step 4 --to tests/data/gltf/CesiumMan.glb --map-file examples/data/CesiumMan.map \
+echo "== 1. $src -> CesiumMan (glTF, its own module)"
+"$bin" "$src" --start 1 --step 4 --to tests/data/gltf/CesiumMan.glb \
   -o "$out/walk_on_cesiumman.glb" --sheet "$out/walk_on_cesiumman.png"
 echo
-echo "== 2. $src -> m21 (BVH)"
+echo "== 2. $src -> Stamenov girl (glTF, no map file)"
+"$bin" "$src" --start 1 --step 4 --to tests/data/gltf/Stamenov_girl.glb \
+  -o "$out/walk_on_girl.glb" --sheet "$out/walk_on_girl.png"
+echo
+echo "== 3. $src -> m21 (BVH)"
 "$bin" "$src" --start 1 --step 4 --to tests/data/bvh/m21_walk.bvh \
   -o "$out/walk_on_m21.bvh" --sheet "$out/walk_on_m21.png"
 echo
-echo "contact sheets: $out/walk_on_cesiumman.png $out/walk_on_m21.png"
+echo "contact sheets: $out/walk_on_cesiumman.png $out/walk_on_girl.png $out/walk_on_m21.png"
