@@ -97,7 +97,7 @@ std::map<std::string, std::string> read_expected(const std::string& name) {
 
 std::map<std::string, std::string> as_names(const upe::Skeleton& s, const upe::JointMap& m) {
   std::map<std::string, std::string> out;
-  for (int a = 0; a < 52; ++a)
+  for (int a = 0; a < upe::kAnchorJointCount; ++a)
     if (m.joint[a] >= 0) out[upe::kAnchorJointNames[a]] = s.names[static_cast<std::size_t>(m.joint[a])];
   return out;
 }
@@ -112,7 +112,7 @@ std::map<std::string, int> as_indices(const upe::JointMap& m, bool body_only) {
   if (body_only) {
     for (const char* a : kBody) out[a] = m[a];
   } else {
-    for (int a = 0; a < 52; ++a) out[upe::kAnchorJointNames[a]] = m.joint[a];
+    for (int a = 0; a < upe::kAnchorJointCount; ++a) out[upe::kAnchorJointNames[a]] = m.joint[a];
   }
   return out;
 }
@@ -136,7 +136,7 @@ void check_expected(const Posed& p, const std::string& name) {
     CHECK(want.count(extra) == 1);
   }
   // Every mapped anchor says what decided it; unmapped ones say none.
-  for (int a = 0; a < 52; ++a) CHECK((m.joint[a] >= 0) == (rep.signal[a] != upe::MapSignal::none));
+  for (int a = 0; a < upe::kAnchorJointCount; ++a) CHECK((m.joint[a] >= 0) == (rep.signal[a] != upe::MapSignal::none));
 }
 
 upe::Skeleton renamed(const upe::Skeleton& s) {

@@ -112,14 +112,14 @@ TEST_CASE("leg IK: out of reach stretches toward the target; a straight leg bend
 TEST_CASE("legs_from_map: the mapped hip, knee, ankle and toe of each side, or no chain") {
   Leg leg(true);  // the thigh twist bone sits between hip and knee: still a chain
   upe::JointMap m;
-  m.joint[1] = leg.chain.hip;
-  m.joint[4] = leg.chain.knee;
-  m.joint[7] = leg.chain.ankle;
-  m.joint[10] = leg.chain.toe;
+  m[upe::AnchorJoint::left_hip] = leg.chain.hip;
+  m[upe::AnchorJoint::left_knee] = leg.chain.knee;
+  m[upe::AnchorJoint::left_ankle] = leg.chain.ankle;
+  m[upe::AnchorJoint::left_foot] = leg.chain.toe;
   // Right side mapped out of order (ankle is not below the knee): no chain.
-  m.joint[2] = leg.chain.hip;
-  m.joint[5] = leg.chain.ankle;
-  m.joint[8] = leg.chain.knee;
+  m[upe::AnchorJoint::right_hip] = leg.chain.hip;
+  m[upe::AnchorJoint::right_knee] = leg.chain.ankle;
+  m[upe::AnchorJoint::right_ankle] = leg.chain.knee;
   upe::LegChain legs[2];
   legs[1] = leg.chain;  // stale contents must be cleared
   upe::legs_from_map(leg.s, m, legs);
@@ -128,7 +128,7 @@ TEST_CASE("legs_from_map: the mapped hip, knee, ankle and toe of each side, or n
   CHECK(legs[0].ankle == leg.chain.ankle);
   CHECK(legs[0].toe == leg.chain.toe);
   CHECK(legs[1].hip == -1);
-  m.joint[1] = -1;  // an unmapped hip
+  m[upe::AnchorJoint::left_hip] = -1;  // an unmapped hip
   upe::legs_from_map(leg.s, m, legs);
   CHECK(legs[0].hip == -1);
 }

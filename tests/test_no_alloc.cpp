@@ -9,6 +9,7 @@
 #include "allocation_counter.hpp"
 #include "upe/fk.hpp"
 #include "upe/mlp/load_mlp.hpp"
+#include "upe/retarget/anchor.hpp"
 #include "upe/weights/read_file.hpp"
 
 TEST_CASE("no allocation: FK, MLP and fixed MLP run() never touch the heap") {
@@ -25,11 +26,12 @@ TEST_CASE("no allocation: FK, MLP and fixed MLP run() never touch the heap") {
   static upe::FixedMlp<12, 16, 16, 5>::Context<8> fixed_ctx;
 
   upe::Skeleton skel;
-  for (int j = 0; j < 52; ++j) skel.add_joint("j" + std::to_string(j), j == 0 ? -1 : (j - 1) / 2, {0, 0.1f, 0});
+  constexpr int kJ = upe::kAnchorJointCount;  // an anchor-sized skeleton
+  for (int j = 0; j < kJ; ++j) skel.add_joint("j" + std::to_string(j), j == 0 ? -1 : (j - 1) / 2, {0, 0.1f, 0});
   REQUIRE(upe::validate_skeleton(skel).is_ok());
-  std::vector<glm::quat> local(52 * 4, glm::quat(1, 0, 0, 0));
-  std::vector<glm::vec3> roots(4), world(52 * 4);
-  std::vector<glm::quat> world_q(52 * 4);
+  std::vector<glm::quat> local(kJ * 4, glm::quat(1, 0, 0, 0));
+  std::vector<glm::vec3> roots(4), world(kJ * 4);
+  std::vector<glm::quat> world_q(kJ * 4);
   std::vector<float> in(8 * 12, 0.3f), out(8 * 5);
   upe::FkJob fk;
   fk.skeleton = &skel;

@@ -206,7 +206,7 @@ TEST_CASE("sequence: decoding onto a smaller skeleton and onto a mapped (module-
     double err = 0.0;
     int n = 0;
     for (int f = 0; f < clip.frame_count; ++f)
-      for (int a = 0; a < 52; ++a) {
+      for (int a = 0; a < upe::kAnchorJointCount; ++a) {
         const int j = map.joint[a];
         if (j < 0) continue;
         err += 100.0 *

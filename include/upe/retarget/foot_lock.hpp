@@ -12,11 +12,12 @@
 namespace upe {
 
 // The left and right legs of a mapped skeleton (anchor hip, knee, ankle, toe
-// base: 1/2, 4/5, 7/8, 10/11); a leg that is not a parent chain in `s` keeps
+// base of each side); a leg that is not a parent chain in `s` keeps
 // hip = -1, and gets no leg IK.
 inline void legs_from_map(const Skeleton& s, const JointMap& m, LegChain (&legs)[2]) {
   for (int side = 0; side < 2; ++side) {
-    const LegChain c{m.joint[1 + side], m.joint[4 + side], m.joint[7 + side], m.joint[10 + side]};
+    const LegChain c{m[anchor_side(AnchorJoint::left_hip, side)], m[anchor_side(AnchorJoint::left_knee, side)],
+                     m[anchor_side(AnchorJoint::left_ankle, side)], m[anchor_side(AnchorJoint::left_foot, side)]};
     legs[side] = leg_chain_valid(s, c) ? c : LegChain();
   }
 }

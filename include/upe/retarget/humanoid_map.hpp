@@ -91,7 +91,7 @@ struct HumanoidHelperJoint {
 };
 
 struct HumanoidMapReport {
-  MapSignal signal[52] = {};                 // which signal decided each anchor joint (none: unmapped)
+  MapSignal signal[kAnchorJointCount] = {};  // which signal decided each anchor joint (none: unmapped)
   std::vector<HumanoidHelperJoint> helpers;  // joints recognised as helpers and left unmapped
   glm::vec3 forward{0.0f};                   // the facing found (horizontal, unit; zero if none)
   bool sides_from_names = false;             // geometry gave no clear left/right
@@ -610,12 +610,12 @@ namespace hmap {
     std::vector<char> mapped(U(n), 0);
     for (int j : m.joint)
       if (j >= 0) mapped[U(j)] = 1;
-    for (int a = 22; a < 52; ++a) {
+    for (int a = anchor_index(kFirstFingerJoint); a < kAnchorJointCount; ++a) {
       if (m.joint[a] >= 0) continue;
       const std::string an = kAnchorJointNames[a];
       const bool left = an.compare(0, 5, "left_") == 0;
       const std::string key = an.substr(left ? 5 : 6);
-      const int wrist = m.joint[left ? 20 : 21];
+      const int wrist = m[left ? AnchorJoint::left_wrist : AnchorJoint::right_wrist];
       if (wrist < 0) continue;
       for (int j = 0; j < n; ++j) {
         if (mapped[U(j)] || helper[U(j)]) continue;
@@ -650,7 +650,7 @@ namespace hmap {
                            "map_humanoid override %s -> '%.*s': the skeleton has no such joint", kAnchorJointNames[a],
                            static_cast<int>(o.skeleton_joint.size()), o.skeleton_joint.data());
     // An overridden joint moves: unmap it elsewhere.
-    for (int b = 0; b < 52; ++b)
+    for (int b = 0; b < kAnchorJointCount; ++b)
       if (m.joint[b] == j && sig[b] != MapSignal::override_) {
         m.joint[b] = -1;
         sig[b] = MapSignal::none;
@@ -658,15 +658,15 @@ namespace hmap {
     m.joint[a] = j;
     sig[a] = MapSignal::override_;
   }
-  for (int a = 0; a < 52; ++a)
-    for (int b = a + 1; b < 52; ++b)
+  for (int a = 0; a < kAnchorJointCount; ++a)
+    for (int b = a + 1; b < kAnchorJointCount; ++b)
       if (m.joint[a] >= 0 && m.joint[a] == m.joint[b])
         return Status::error(ErrorCode::invalid_argument,
                              "map_humanoid: skeleton joint '%s' is mapped to both %s and %s",
                              s.names[U(m.joint[a])].c_str(), kAnchorJointNames[a], kAnchorJointNames[b]);
   std::string missing;
   int n_missing = 0;
-  for (int a = 0; a < 52; ++a) {
+  for (int a = 0; a < kAnchorJointCount; ++a) {
     if (m.joint[a] < 0) sig[a] = MapSignal::none;
     if (anchor_joint_required(a) && m.joint[a] < 0) {
       missing += (n_missing++ ? ", " : "");

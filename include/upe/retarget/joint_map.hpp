@@ -40,33 +40,20 @@
 #include <string_view>
 #include <vector>
 
+#include "upe/retarget/anchor.hpp"
 #include "upe/skeleton.hpp"
 #include "upe/span.hpp"
 #include "upe/status.hpp"
 
 namespace upe {
 
-inline constexpr const char* kAnchorJointNames[52] = {
-    "pelvis",        "left_hip",     "right_hip",    "spine1",       "left_knee",     "right_knee",
-    "spine2",        "left_ankle",   "right_ankle",  "spine3",       "left_foot",     "right_foot",
-    "neck",          "left_collar",  "right_collar", "head",         "left_shoulder", "right_shoulder",
-    "left_elbow",    "right_elbow",  "left_wrist",   "right_wrist",  "left_index1",   "left_index2",
-    "left_index3",   "left_middle1", "left_middle2", "left_middle3", "left_pinky1",   "left_pinky2",
-    "left_pinky3",   "left_ring1",   "left_ring2",   "left_ring3",   "left_thumb1",   "left_thumb2",
-    "left_thumb3",   "right_index1", "right_index2", "right_index3", "right_middle1", "right_middle2",
-    "right_middle3", "right_pinky1", "right_pinky2", "right_pinky3", "right_ring1",   "right_ring2",
-    "right_ring3",   "right_thumb1", "right_thumb2", "right_thumb3"};
-
-[[nodiscard]] inline int anchor_joint_index(std::string_view name) {
-  for (int i = 0; i < 52; ++i)
-    if (name == kAnchorJointNames[i]) return i;
-  return -1;
-}
-
 // The anchor joints every mapped skeleton must have.
 [[nodiscard]] inline bool anchor_joint_required(int i) {
-  return i == 0 || i == 1 || i == 2 || i == 4 || i == 5 || i == 7 || i == 8 || i == 12 || i == 15 ||
-         (i >= 16 && i <= 21);
+  using A = AnchorJoint;
+  for (A a : {A::pelvis, A::left_hip, A::right_hip, A::left_knee, A::right_knee, A::left_ankle, A::right_ankle, A::neck,
+              A::head})
+    if (i == anchor_index(a)) return true;
+  return i >= anchor_index(A::left_shoulder) && i <= anchor_index(A::right_wrist);
 }
 
 struct JointNameOverride {
@@ -75,7 +62,7 @@ struct JointNameOverride {
 };
 
 struct JointMap {
-  int joint[52];  // skeleton joint index per anchor joint, -1 = unmapped
+  int joint[kAnchorJointCount];  // skeleton joint index per anchor joint, -1 = unmapped
   JointMap() {
     for (int& j : joint) j = -1;
   }
@@ -84,6 +71,8 @@ struct JointMap {
     for (int j : joint) n += j >= 0;
     return n;
   }
+  [[nodiscard]] int& operator[](AnchorJoint a) { return joint[anchor_index(a)]; }
+  [[nodiscard]] int operator[](AnchorJoint a) const { return joint[anchor_index(a)]; }
   [[nodiscard]] int operator[](std::string_view anchor_name) const {
     const int i = anchor_joint_index(anchor_name);
     return i < 0 ? -1 : joint[i];
@@ -249,7 +238,7 @@ namespace detail {
   std::vector<detail::Candidate> c;
   for (int j = 0; j < n; ++j) c.push_back({j, parse_joint_name(s.names[static_cast<std::size_t>(j)])});
   JointMap m;
-  m.joint[0] = find_key(c, 0, {"hips", "pelvis", "hip", "root"});
+  m[AnchorJoint::pelvis] = find_key(c, 0, {"hips", "pelvis", "hip", "root"});
   const char* sides[2] = {"left_", "right_"};
   for (int si = 0; si < 2; ++si) {
     const int side = si == 0 ? 1 : -1;
@@ -275,17 +264,17 @@ namespace detail {
   }
   // Head, neck (the neck-named ancestor nearest the head), spine chain.
   const int head = find_key(c, 0, {"head"});
-  m.joint[15] = head;
+  m[AnchorJoint::head] = head;
   if (head >= 0) {
     for (int a = s.parents[static_cast<std::size_t>(head)]; a >= 0; a = s.parents[static_cast<std::size_t>(a)])
       if (detail::is_neck_key(c[static_cast<std::size_t>(a)].parsed.key) &&
           c[static_cast<std::size_t>(a)].parsed.side == 0) {
-        m.joint[12] = a;
+        m[AnchorJoint::neck] = a;
         break;
       }
     std::vector<int> spine;  // root-most first
-    const int from = m.joint[12] >= 0 ? m.joint[12] : head;
-    for (int a = s.parents[static_cast<std::size_t>(from)]; a >= 0 && a != m.joint[0];
+    const int from = m[AnchorJoint::neck] >= 0 ? m[AnchorJoint::neck] : head;
+    for (int a = s.parents[static_cast<std::size_t>(from)]; a >= 0 && a != m[AnchorJoint::pelvis];
          a = s.parents[static_cast<std::size_t>(a)]) {
       const detail::Candidate& x = c[static_cast<std::size_t>(a)];
       const glm::vec3& t = s.rest_translations[static_cast<std::size_t>(a)];
@@ -293,9 +282,9 @@ namespace detail {
         spine.insert(spine.begin(), a);
     }
     if (!spine.empty()) {
-      m.joint[3] = spine.front();
-      if (spine.size() >= 2) m.joint[9] = spine.back();
-      if (spine.size() >= 3) m.joint[6] = spine[spine.size() / 2];
+      m[AnchorJoint::spine1] = spine.front();
+      if (spine.size() >= 2) m[AnchorJoint::spine3] = spine.back();
+      if (spine.size() >= 3) m[AnchorJoint::spine2] = spine[spine.size() / 2];
     }
   }
   for (const JointNameOverride& o : overrides) {
@@ -313,15 +302,15 @@ namespace detail {
                            kAnchorJointNames[a], static_cast<int>(o.skeleton_joint.size()), o.skeleton_joint.data());
     m.joint[a] = j;
   }
-  for (int a = 0; a < 52; ++a)
-    for (int b = a + 1; b < 52; ++b)
+  for (int a = 0; a < kAnchorJointCount; ++a)
+    for (int b = a + 1; b < kAnchorJointCount; ++b)
       if (m.joint[a] >= 0 && m.joint[a] == m.joint[b])
         return Status::error(
             ErrorCode::invalid_argument, "joint map: skeleton joint '%s' is mapped to both %s and %s (add an override)",
             s.names[static_cast<std::size_t>(m.joint[a])].c_str(), kAnchorJointNames[a], kAnchorJointNames[b]);
   std::string missing;
   int n_missing = 0;
-  for (int a = 0; a < 52; ++a)
+  for (int a = 0; a < kAnchorJointCount; ++a)
     if (anchor_joint_required(a) && m.joint[a] < 0) {
       missing += (n_missing++ ? ", " : "");
       missing += kAnchorJointNames[a];

@@ -61,7 +61,7 @@ namespace upe {
 [[nodiscard]] inline Status anchor_offsets_from_map(const CoreModel& core, const Skeleton& s, const JointMap& map,
                                                     Span<float> out) {
   const Skeleton& a = core.anchor_skeleton();
-  if (a.joint_count() != kAnchorJoints)
+  if (a.joint_count() != kAnchorJointCount)
     return Status::error(ErrorCode::bad_skeleton, "anchor_offsets_from_map: the core file has no anchor SKEL");
   if (out.size() != static_cast<std::size_t>(kAnchorPose))
     return Status::error(ErrorCode::size_mismatch, "anchor_offsets_from_map: %zu floats, need %d", out.size(),
@@ -74,11 +74,11 @@ namespace upe {
   std::vector<glm::vec3> P(static_cast<std::size_t>(s.joint_count()));
   FkJob fk{&s, 1, s.rest_rotations, {}, {}, P, {}};
   UPE_TRY(fk.run());
-  std::vector<float> len(kAnchorJoints, -1.0f), neutral(kAnchorJoints, 0.0f);
-  for (int j = 1; j < kAnchorJoints; ++j)
+  std::vector<float> len(kAnchorJointCount, -1.0f), neutral(kAnchorJointCount, 0.0f);
+  for (int j = 1; j < kAnchorJointCount; ++j)
     neutral[static_cast<std::size_t>(j)] = glm::length(a.rest_translations[static_cast<std::size_t>(j)]);
   double measured = 0.0, reference = 0.0;
-  for (int j = 1; j < kAnchorJoints; ++j) {
+  for (int j = 1; j < kAnchorJointCount; ++j) {
     if (map.joint[j] < 0) continue;
     // Nearest mapped anchor ancestor.
     int m = a.parents[static_cast<std::size_t>(j)];
@@ -97,7 +97,7 @@ namespace upe {
   if (!(reference > 0.0) || !(measured > 0.0))
     return Status::error(ErrorCode::unknown_joint, "anchor_offsets_from_map: no two mapped joints form a bone");
   const float scale = static_cast<float>(measured / reference);
-  for (int j = 0; j < kAnchorJoints; ++j) {
+  for (int j = 0; j < kAnchorJointCount; ++j) {
     const glm::vec3 n = a.rest_translations[static_cast<std::size_t>(j)];
     const float nl = neutral[static_cast<std::size_t>(j)];
     const float l = j == 0                                     ? 0.0f
@@ -141,7 +141,7 @@ class MappedTargetContext {
       return Status::error(ErrorCode::invalid_argument, "MappedTargetContext: max_batch %d is not in 1..65536",
                            max_batch);
     UPE_TRY(validate_skeleton(target));
-    if (map.joint[0] < 0 || map.joint[1] < 0 || map.joint[2] < 0)
+    if (map[AnchorJoint::pelvis] < 0 || map[AnchorJoint::left_hip] < 0 || map[AnchorJoint::right_hip] < 0)
       return Status::error(ErrorCode::unknown_joint, "MappedTargetContext: pelvis and both hips must be mapped");
     if (options.first_frame_iterations < 0 || options.first_frame_iterations > 1000 ||
         !(options.end_effector_weight > 0.0f) || options.contact_release_frames < 0)
@@ -164,7 +164,7 @@ class MappedTargetContext {
     // proportions divided by its overall scale k), its output is scaled by k.
     {
       double sum = 0.0, ref = 0.0;
-      for (int j = 1; j < kAnchorJoints; ++j) {
+      for (int j = 1; j < kAnchorJointCount; ++j) {
         const std::size_t i = 3 * static_cast<std::size_t>(j);
         sum += glm::length(glm::vec3(c.anchor_offsets_[i], c.anchor_offsets_[i + 1], c.anchor_offsets_[i + 2]));
         ref += glm::length(core.anchor_skeleton().rest_translations[static_cast<std::size_t>(j)]);
@@ -182,10 +182,13 @@ class MappedTargetContext {
     }
     // Refiner weights: mapped joints 1, end effectors more, the rest 0.
     std::vector<float> w(n, 0.0f);
-    for (int a = 0; a < kAnchorJoints; ++a) {
+    for (int a = 0; a < kAnchorJointCount; ++a) {
       const int j = map.joint[a];
       if (j < 0) continue;
-      const bool effector = a == 7 || a == 8 || a == 10 || a == 11 || a == 15 || a == 20 || a == 21;
+      using A = AnchorJoint;
+      bool effector = false;
+      for (A e : {A::left_ankle, A::right_ankle, A::left_foot, A::right_foot, A::head, A::left_wrist, A::right_wrist})
+        effector = effector || a == anchor_index(e);
       w[static_cast<std::size_t>(j)] = effector ? options.end_effector_weight : 1.0f;
     }
     IkSettings per_frame = options.ik;
@@ -201,10 +204,10 @@ class MappedTargetContext {
     UPE_TRY(fk.run());
     float lo = c.rest_pos_[0].y;
     for (const glm::vec3& p : c.rest_pos_) lo = std::min(lo, p.y);
-    const glm::vec3 pelvis = c.rest_pos_[static_cast<std::size_t>(map.joint[0])];
+    const glm::vec3 pelvis = c.rest_pos_[static_cast<std::size_t>(map[AnchorJoint::pelvis])];
     c.root_height_ = pelvis.y - lo;
-    c.rest_facing_ = facing_yaw(glm::dvec3(c.rest_pos_[static_cast<std::size_t>(map.joint[1])]),
-                                glm::dvec3(c.rest_pos_[static_cast<std::size_t>(map.joint[2])]));
+    c.rest_facing_ = facing_yaw(glm::dvec3(c.rest_pos_[static_cast<std::size_t>(map[AnchorJoint::left_hip])]),
+                                glm::dvec3(c.rest_pos_[static_cast<std::size_t>(map[AnchorJoint::right_hip])]));
     c.root_scale_ = options.root_scale > 0.0f                              ? options.root_scale
                     : (source_root_height > 0.0f && c.root_height_ > 0.0f) ? c.root_height_ / source_root_height
                                                                            : 1.0f;
@@ -313,7 +316,7 @@ class MappedTargetContext {
       }
       frame_[b] = f;
       const float* A = anchor_.data() + b * kAnchorPose;
-      for (int a = 0; a < kAnchorJoints; ++a) {
+      for (int a = 0; a < kAnchorJointCount; ++a) {
         const int j = map_.joint[a];
         if (j < 0) continue;
         const glm::vec3 q = size_ * glm::vec3(A[3 * a], A[3 * a + 1], A[3 * a + 2]);
@@ -326,7 +329,7 @@ class MappedTargetContext {
       glm::quat* R = local_rotations.data() + b * n_;
       glm::quat* prev = prev_rot_.data() + b * n_;
       glm::vec3 root_t;
-      const std::size_t pelvis = static_cast<std::size_t>(map_.joint[0]);
+      const std::size_t pelvis = static_cast<std::size_t>(map_[AnchorJoint::pelvis]);
       if (first) {
         // Rest pose turned to this frame's facing, pelvis on its target.
         for (std::size_t j = 0; j < n_; ++j) R[j] = skel_.rest_rotations[j];
@@ -354,15 +357,14 @@ class MappedTargetContext {
   }
 
  private:
-  static constexpr std::size_t kFeet = 4;  // anchor 7, 8, 10, 11: ankles, toe bases (RootMotion::contacts bits)
+  static constexpr std::size_t kFeet = kFootCount;  // kAnchorFeet: ankles, toe bases (RootMotion::contacts bits)
   // targets_ are world positions here.
   // Returns the bits of the feet planted (pinned) this frame.
   [[nodiscard]] uint32_t apply_foot_locks(std::size_t b, bool first, uint32_t bits) {
-    static constexpr int kAnchor[kFeet] = {7, 8, 10, 11};
     const int n = options_.contact_release_frames;
     uint32_t planted = 0;
     for (std::size_t k = 0; k < kFeet; ++k) {
-      const int j = map_.joint[kAnchor[k]];
+      const int j = map_[kAnchorFeet[k]];
       if (j < 0) continue;
       FootLock& L = locks_[b * kFeet + k];
       if (first) L = FootLock();

@@ -20,6 +20,7 @@
 
 #include "upe/mlp/load_mlp.hpp"
 #include "upe/mlp/mlp.hpp"
+#include "upe/retarget/anchor.hpp"
 #include "upe/rotation.hpp"
 #include "upe/skeleton.hpp"
 #include "upe/span.hpp"
@@ -29,8 +30,7 @@
 
 namespace upe {
 
-inline constexpr int kAnchorJoints = 52;
-inline constexpr int kAnchorPose = kAnchorJoints * 3;  // 156 floats, joint-major xyz
+inline constexpr int kAnchorPose = kAnchorJointCount * 3;  // 156 floats, joint-major xyz
 
 // An MLP with the contract's optional input/output normalisation.
 class NormalisedMlp {
@@ -200,9 +200,9 @@ class CoreModel {
     }
     if (f.has_skeleton()) {
       UPE_TRY(f.skeleton(c.anchor_));
-      if (c.anchor_.joint_count() != kAnchorJoints)
+      if (c.anchor_.joint_count() != kAnchorJointCount)
         return Status::error(ErrorCode::bad_skeleton, "core anchor skeleton has %d joints, expected %d",
-                             c.anchor_.joint_count(), kAnchorJoints);
+                             c.anchor_.joint_count(), kAnchorJointCount);
     }
     out = std::move(c);
     return Status::ok();

@@ -62,7 +62,9 @@ class PresetModel {
       if (c == std::string_view::npos) break;
       pos = c + 1;
     }
-    for (int need : {0, 1, 2, 16, 17}) {  // pelvis, hips, shoulders: the pseudo-hip needs them
+    using A = AnchorJoint;  // pelvis, hips, shoulders: the pseudo-hip needs them
+    for (A need_j : {A::pelvis, A::left_hip, A::right_hip, A::left_shoulder, A::right_shoulder}) {
+      const int need = anchor_index(need_j);
       bool found = false;
       for (int a : p.anchor_) found = found || a == need;
       if (!found)
@@ -109,11 +111,11 @@ class PresetEncodeContext {
       return Status::error(ErrorCode::invalid_argument, "PresetEncodeContext: max_batch %d is not in 1..65536",
                            max_batch);
     UPE_TRY(validate_skeleton(source));
-    for (int a = 0; a < kAnchorJoints; ++a)
+    for (int a = 0; a < kAnchorJointCount; ++a)
       if (anchor_joint_required(a) && (map.joint[a] < 0 || map.joint[a] >= source.joint_count()))
         return Status::error(ErrorCode::unknown_joint, "preset '%s': the map lacks the required joint %s",
                              preset.name().c_str(), kAnchorJointNames[a]);
-    if (core.anchor_skeleton().joint_count() != kAnchorJoints)
+    if (core.anchor_skeleton().joint_count() != kAnchorJointCount)
       return Status::error(ErrorCode::bad_skeleton, "PresetEncodeContext: the core file has no anchor SKEL");
     PresetEncodeContext c;
     c.core_ = &core;
@@ -128,11 +130,11 @@ class PresetEncodeContext {
     for (std::size_t i = 0; i < n; ++i) {
       const int a = preset.anchor_joints()[i];
       c.src_.push_back(map.joint[a]);
-      if (a == 0) c.ip_ = static_cast<int>(i);
-      if (a == 1) c.il_ = static_cast<int>(i);
-      if (a == 2) c.ir_ = static_cast<int>(i);
-      if (a == 16) c.ils_ = static_cast<int>(i);
-      if (a == 17) c.irs_ = static_cast<int>(i);
+      if (a == anchor_index(AnchorJoint::pelvis)) c.ip_ = static_cast<int>(i);
+      if (a == anchor_index(AnchorJoint::left_hip)) c.il_ = static_cast<int>(i);
+      if (a == anchor_index(AnchorJoint::right_hip)) c.ir_ = static_cast<int>(i);
+      if (a == anchor_index(AnchorJoint::left_shoulder)) c.ils_ = static_cast<int>(i);
+      if (a == anchor_index(AnchorJoint::right_shoulder)) c.irs_ = static_cast<int>(i);
     }
     c.world_.resize(B * c.js_);
     c.sub_.resize(n);
@@ -297,7 +299,7 @@ class PresetEncodeContext {
       float d_down = 0.0f;
       for (int c = a;;) {
         int next = -1;
-        for (int k = 0; k < kAnchorJoints; ++k)
+        for (int k = 0; k < kAnchorJointCount; ++k)
           if (anchor.parents[static_cast<std::size_t>(k)] == c) {
             next = k;
             break;

@@ -548,7 +548,7 @@ class RetargetContext {
                           scratch_, batch);
   }
 
-  static constexpr std::size_t kFeet = 4;  // left/right ankle, left/right toe base (anchor 7, 8, 10, 11)
+  static constexpr std::size_t kFeet = kFootCount;  // left/right ankle, left/right toe base (kAnchorFeet)
 
   // Feet, and the legs they end (left, right: hip, knee, ankle, toe; a leg
   // that is not a chain in `s` gets hip = -1 and no leg IK).
@@ -557,8 +557,7 @@ class RetargetContext {
     for (int& f : feet) f = -1;
     legs[0] = legs[1] = LegChain();
     if (!map_joints_by_name(s, {}, m).is_ok()) return;
-    const int anchor[kFeet] = {7, 8, 10, 11};
-    for (std::size_t k = 0; k < kFeet; ++k) feet[k] = m.joint[anchor[k]];
+    for (std::size_t k = 0; k < kFeet; ++k) feet[k] = m[kAnchorFeet[k]];
     legs_from_map(s, m, legs);
   }
 

@@ -145,7 +145,7 @@ struct Wahba {
       return Status::ok();
     }
     std::vector<int> role_a(n, -1), role_b(n, -1);
-    for (int k = 0; k < 52; ++k) {
+    for (int k = 0; k < kAnchorJointCount; ++k) {
       if (a.joint[k] >= 0) role_a[static_cast<std::size_t>(a.joint[k])] = k;
       if (b.joint[k] >= 0) role_b[static_cast<std::size_t>(b.joint[k])] = k;
     }
