@@ -453,7 +453,7 @@ int main(int argc, char** argv) {
         return std::make_tuple(x.same_names ? 0 : 1, std::round(x.worst_residual_deg), std::round(x.largest_turn_deg));
       };
       const bool better = found == nullptr || rank(sm) < rank(match) ||
-                          (rank(sm) == rank(match) && m->f().storage() == core.encoder().storage());
+                          (rank(sm) == rank(match) && m->to_anchor().storage() == core.encoder().storage());
       if (better) {
         found = m.get();
         match = sm;
@@ -489,7 +489,7 @@ int main(int argc, char** argv) {
       if (found == nullptr || cand.shared > sub.shared ||
           (cand.shared == sub.shared &&
            (cand.missing < sub.missing ||
-            (cand.missing == sub.missing && m->f().storage() == core.encoder().storage())))) {
+            (cand.missing == sub.missing && m->to_anchor().storage() == core.encoder().storage())))) {
         found = m.get();
         sub = std::move(cand);
         match = cm;

@@ -166,7 +166,7 @@ TEST_CASE("retarget: golden files, every stage (fp32 and 16-bit weights)") {
     st = upe::TopologyModel::load_file(mod_path.c_str(), core, mod);
     REQUIRE_MESSAGE(st.is_ok(), st.message());
     const bool half =
-        core.encoder().storage() != upe::WeightStorage::f32 || mod.f().storage() != upe::WeightStorage::f32;
+        core.encoder().storage() != upe::WeightStorage::f32 || mod.to_anchor().storage() != upe::WeightStorage::f32;
     // Stated tolerances (max abs error / max(1, max |golden|)); see the report.
     const double tol = half ? 2e-4 : 5e-5;
     const int N = std::atoi(std::string(g.file.value("golden.frames")).c_str());
@@ -199,7 +199,7 @@ TEST_CASE("retarget: golden files, every stage (fp32 and 16-bit weights)") {
     CHECK(std::fabs(start.theta - gs[2]) < 1e-5);
     // Networks, each fed the golden input of its stage.
     const int Z = core.z_dim(), S = core.shape_dim(), Pd = core.proj_dim();
-    const std::vector<float> A = run_net(mod.f(), g.get("golden.joints"), N);
+    const std::vector<float> A = run_net(mod.to_anchor(), g.get("golden.joints"), N);
     const std::vector<float> enc = run_net(core.encoder(), g.get("golden.anchor"), N);
     const std::vector<float> zo = rows(g.get("golden.encoder_out"), N, Z + S, Z, S);
     const std::vector<float> off = run_net(core.offset_decoder(), zo, N);
@@ -217,7 +217,7 @@ TEST_CASE("retarget: golden files, every stage (fp32 and 16-bit weights)") {
     }
     const std::vector<float> rec = run_net(core.pose_decoder(), dec_own, N);
     const std::vector<float> At = run_net(core.pose_decoder(), dec_t, N);
-    const std::vector<float> G = run_net(mod.g(), g.get("golden.anchor_target"), N);
+    const std::vector<float> G = run_net(mod.from_anchor(), g.get("golden.anchor_target"), N);
     const std::vector<float> ik_off = g.get("golden.ik_offsets");
     std::vector<float> ik_in, ik_in_q;
     const std::vector<float> gG = g.get("golden.g"), gQ = g.get("golden.joints");
@@ -448,8 +448,8 @@ TEST_CASE("retarget: the f32 core and module loaded as bf16 run exactly the ship
   REQUIRE(N > 0);
   const std::vector<float> anchor = g.get("golden.anchor"), joints = g.get("golden.joints");
   CHECK(run_net(core_conv.encoder(), anchor, N) == run_net(core16.encoder(), anchor, N));
-  CHECK(run_net(m_conv.f(), joints, N) == run_net(m16.f(), joints, N));
-  CHECK(run_net(m_conv.g(), anchor, N) == run_net(m16.g(), anchor, N));
+  CHECK(run_net(m_conv.to_anchor(), joints, N) == run_net(m16.to_anchor(), joints, N));
+  CHECK(run_net(m_conv.from_anchor(), anchor, N) == run_net(m16.from_anchor(), anchor, N));
   // And the conversion really happened: the f32 network differs from the bf16 one.
   CHECK(run_net(core32.encoder(), anchor, N) != run_net(core16.encoder(), anchor, N));
 }

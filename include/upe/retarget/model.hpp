@@ -269,11 +269,11 @@ class TopologyModel {
                              t.name_.c_str(), static_cast<int>(frame.size()), frame.data());
       t.ik_global_ = frame == "global";
     }
-    UPE_TRY(NormalisedMlp::load(f, "f", t.f_, options));
-    UPE_TRY(NormalisedMlp::load(f, "g", t.g_, options));
+    UPE_TRY(NormalisedMlp::load(f, "f", t.to_anchor_, options));
+    UPE_TRY(NormalisedMlp::load(f, "g", t.from_anchor_, options));
     UPE_TRY(NormalisedMlp::load(f, "ik", t.ik_, options));
-    UPE_TRY(detail::expect_shape(t.f_, js * 3, kAnchorPose));
-    UPE_TRY(detail::expect_shape(t.g_, kAnchorPose, js * 3));
+    UPE_TRY(detail::expect_shape(t.to_anchor_, js * 3, kAnchorPose));
+    UPE_TRY(detail::expect_shape(t.from_anchor_, kAnchorPose, js * 3));
     UPE_TRY(detail::expect_shape(t.ik_, js * 6, js * 6));
     const NamedVector* ao = f.find_norm("anchor_offsets");
     if (ao == nullptr)
@@ -332,12 +332,15 @@ class TopologyModel {
       if (p >= 0 && end_site_[j] == 0) R[j] = glm::normalize(glm::conjugate(R[static_cast<std::size_t>(p)]) * R[j]);
     }
   }
-  [[nodiscard]] const NormalisedMlp& f() const { return f_; }
-  [[nodiscard]] const NormalisedMlp& g() const { return g_; }
+  // The contract's networks (as in training/upe_train/topology.py): f, this
+  // skeleton's joints -> the anchor; g, the anchor -> its joints; r, neural IK
+  // (joints and offsets -> 6D rotations). The file names them "f", "g", "ik".
+  [[nodiscard]] const NormalisedMlp& to_anchor() const { return to_anchor_; }
+  [[nodiscard]] const NormalisedMlp& from_anchor() const { return from_anchor_; }
   [[nodiscard]] const NormalisedMlp& ik() const { return ik_; }
   [[nodiscard]] int max_padded_width() const {
     int w = 0;
-    for (const NormalisedMlp* n : {&f_, &g_, &ik_})
+    for (const NormalisedMlp* n : {&to_anchor_, &from_anchor_, &ik_})
       w = n->mlp().max_padded_width() > w ? n->mlp().max_padded_width() : w;
     return w;
   }
@@ -352,7 +355,7 @@ class TopologyModel {
   float root_height_ = 1.0f;
   std::vector<float> anchor_offsets_;
   std::vector<unsigned char> end_site_;
-  NormalisedMlp f_, g_, ik_;
+  NormalisedMlp to_anchor_, from_anchor_, ik_;
 };
 
 }  // namespace upe

@@ -71,8 +71,8 @@ class PresetModel {
         return Status::error(ErrorCode::unknown_joint, "preset '%s' lacks %s", p.name_.c_str(),
                              kAnchorJointNames[need]);
     }
-    UPE_TRY(NormalisedMlp::load(f, "f", p.f_, options));
-    UPE_TRY(detail::expect_shape(p.f_, 3 * static_cast<int>(p.anchor_.size()), kAnchorPose));
+    UPE_TRY(NormalisedMlp::load(f, "f", p.to_anchor_, options));
+    UPE_TRY(detail::expect_shape(p.to_anchor_, 3 * static_cast<int>(p.anchor_.size()), kAnchorPose));
     out = std::move(p);
     return Status::ok();
   }
@@ -84,7 +84,7 @@ class PresetModel {
   [[nodiscard]] uint64_t core_id() const { return core_id_; }
   // The preset's joints as anchor joint indices, in input order.
   [[nodiscard]] const std::vector<int>& anchor_joints() const { return anchor_; }
-  [[nodiscard]] const NormalisedMlp& f() const { return f_; }
+  [[nodiscard]] const NormalisedMlp& to_anchor() const { return to_anchor_; }  // file net "f"
   // How many of this preset's joints `map` maps (the others are filled in, see PresetEncodeContext).
   [[nodiscard]] int mapped(const JointMap& map) const {
     int n = 0;
@@ -96,7 +96,7 @@ class PresetModel {
   std::string name_;
   uint64_t core_id_ = 0;
   std::vector<int> anchor_;
-  NormalisedMlp f_;
+  NormalisedMlp to_anchor_;
 };
 
 class PresetEncodeContext {
@@ -143,7 +143,7 @@ class PresetEncodeContext {
     c.scratch_.resize(B * std::max<std::size_t>(3 * n, kAnchorPose));
     c.prev_.resize(B);
     c.started_.assign(B, 0);
-    UPE_TRY(MlpContext::create_for_width(std::max(core.max_padded_width(), preset.f().mlp().max_padded_width()),
+    UPE_TRY(MlpContext::create_for_width(std::max(core.max_padded_width(), preset.to_anchor().mlp().max_padded_width()),
                                          max_batch, c.mlp_));
     // Root height: the pseudo pelvis m at rest above the lowest rest joint.
     std::vector<glm::vec3> P(c.js_);
@@ -233,8 +233,8 @@ class PresetEncodeContext {
     }
     timing_.fk_normalise += since(t);
     t = Clock::now();
-    UPE_TRY(preset_->f().run(mlp_, Span<const float>(q_.data(), B * 3 * n_),
-                             Span<float>(anchor_.data(), B * kAnchorPose), scratch_, batch));
+    UPE_TRY(preset_->to_anchor().run(mlp_, Span<const float>(q_.data(), B * 3 * n_),
+                                     Span<float>(anchor_.data(), B * kAnchorPose), scratch_, batch));
     timing_.f += since(t);
     t = Clock::now();
     UPE_TRY(core_->encoder().run(mlp_, Span<const float>(anchor_.data(), B * kAnchorPose), latents, scratch_, batch));

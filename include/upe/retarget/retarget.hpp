@@ -349,8 +349,8 @@ class RetargetContext {
                                       Span<float>(anchor_.data(), B * kAnchorPose), scratch_, batch));
     timing_.pose_decoder += since(t);
     t = now();
-    UPE_TRY(tgt_->g().run(mlp_, Span<const float>(anchor_.data(), B * kAnchorPose),
-                          Span<float>(q_tgt_.data(), B * 3 * jt_), scratch_, batch));
+    UPE_TRY(tgt_->from_anchor().run(mlp_, Span<const float>(anchor_.data(), B * kAnchorPose),
+                                    Span<float>(q_tgt_.data(), B * 3 * jt_), scratch_, batch));
     if (tgt_size_ != 1.0f)
       for (std::size_t i = 0; i < B * 3 * jt_; ++i) q_tgt_[i] *= tgt_size_;
     timing_.g += since(t);
@@ -526,8 +526,8 @@ class RetargetContext {
     if (src_size_ != 1.0f)
       for (std::size_t i = 0; i < B * 3 * js_; ++i) q_src_[i] /= src_size_;
     t = now();
-    UPE_TRY(src_->f().run(mlp_, Span<const float>(q_src_.data(), B * 3 * js_),
-                          Span<float>(anchor_.data(), B * kAnchorPose), scratch_, batch));
+    UPE_TRY(src_->to_anchor().run(mlp_, Span<const float>(q_src_.data(), B * 3 * js_),
+                                  Span<float>(anchor_.data(), B * kAnchorPose), scratch_, batch));
     timing_.f += since(t);
     t = now();
     UPE_TRY(core_->encoder().run(mlp_, Span<const float>(anchor_.data(), B * kAnchorPose), latents, scratch_, batch));
