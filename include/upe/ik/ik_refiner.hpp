@@ -1,69 +1,12 @@
 // Gradient IK refiner: pulls forward kinematics onto target world joint
-// positions by damped Gauss-Newton (Levenberg-Marquardt) steps.
+// positions (per-joint weights) by damped Gauss-Newton (Levenberg-Marquardt)
+// steps, each solved exactly in O(joints) over the tree; optional joint limits
+// (cone, euler_xyz) by projection; warm-started from the rotations it is given.
+// ik_gradient() gives the gradient with respect to local rotations.
 //
-// Objective, for targets t_k and per-joint weights w_k (0 = no target):
-//
-//     E(L, root) = 1/2 * sum_k w_k^2 |p_k(L, root) - t_k|^2
-//
-// where p = FK(local rotations L, root translation) on the skeleton's rest
-// translations (FkJob's conventions: L are full local rotations).
-//
-// Step. Each iteration linearises FK in a world-frame rotation increment
-// delta_j per joint (the world rotation G_j becomes exp(delta_j) G_j, which
-// turns the bones to j's children: bone_c -> bone_c + delta_j x bone_c; the
-// children keep their own world rotations). Joint displacements are then
-// u_c = u_parent + delta_parent x bone_c along the tree, and the damped
-// Gauss-Newton system
-//
-//     min  sum_k w_k^2 |e_k + u_k|^2 + lambda * sum_j s_j |delta_j|^2
-//
-// is a tree-structured quadratic that is solved EXACTLY in O(joints): one
-// backward pass (leaves to root, reverse depth-first order, accumulating into
-// the parent: no recursion) eliminates every joint's 3 unknowns into a
-// quadratic in its position (3x3 blocks), one forward pass reads the
-// increments back. It is the full Gauss-Newton step, not a diagonal
-// approximation, at about 30 flops x 10 per joint. s_j = trace of joint j's
-// block / 3 (Marquardt scaling). The step is applied to world rotations, the
-// new local rotations follow (L_j = G_parent^-1 G_j; leaves keep theirs, their
-// rotation moves no joint), joint limits are applied by projection, FK is run
-// again, and the step is accepted if E decreased (lambda shrinks) or rejected
-// (lambda grows), as in Levenberg-Marquardt. The twist of a joint about its
-// only bone is unobservable: the damping keeps it where it started (the
-// warm start or the network's prediction).
-//
-// Stops after max_iterations steps, or early when every targeted joint is
-// within `tolerance` of its target, or when a step improves E by less than
-// `min_relative_decrease` (the target is not reachable any better).
-//
-// Warm start: run() starts from the local rotations it is given (the network's
-// prediction, or the previous frame's solution) and overwrites them with the
-// result.
-//
-// Joint limits (optional, per joint), on the rotation relative to rest,
-// D_j = rest_j^-1 * L_j:
-//   * cone:      the angle of D_j is at most max_angle (radians); a larger
-//                rotation is scaled back along its own axis.
-//   * euler_xyz: D_j = Rx(x) * Ry(y) * Rz(z) (column vectors, i.e. BVH's
-//                "Xrotation Yrotation Zrotation" channel order), and each of
-//                x, y, z is clamped to [euler_min, euler_max] (radians).
-//                Near y = +-90 degrees the decomposition puts all of the
-//                x/z rotation in x.
-// Limits are projections: the result always satisfies them; E is minimised
-// over the feasible set only approximately (projected LM).
-//
-// The gradient of E with respect to LOCAL axis-angle increments (L_j becomes
-// L_j exp(omega_j), omega in joint j's frame) is available separately through
-// ik_gradient(): one FK pass forward, one accumulation pass backward.
-//
-// Several roots (parent -1 after joint 0, as glTF skins have): every root's
-// rotation is solved like any joint's; joint 0 sits at the given root
-// translation (solved with solve_root_translation), every other root at its
-// rest translation (FkJob's convention), which the refiner never moves: its
-// outputs are rotations and joint 0's translation.
-//
-// Threading: an IkRefiner is immutable after create() and may be shared; all
-// per-call memory is in an IkContext (one per character or thread). run()
-// neither allocates nor throws.
+// An IkRefiner is immutable after create() and may be shared; per-call memory
+// is in an IkContext. run() neither allocates nor throws.
+// Objective, step, limits, several roots: docs/RUNTIME.md, "ik/ik_refiner.hpp".
 #pragma once
 
 #include <cmath>

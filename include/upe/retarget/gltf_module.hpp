@@ -1,39 +1,10 @@
-// glTF character modules (training/MODULE_CONTRACT.md section 3.1) converted
-// to the character's skin.
-//
-// A character module's SKEL is the skin's *bind pose* in the identity-rest
-// form of the BVH modules (rest rotations identity, offsets = bind world
-// offsets), with the IK helper bones removed, the Quaternius feet re-parented
-// to their shin and, for rigs without toes, a synthesised End Site
-// `<Foot>_end`. KVAL `gltf.nodes` names the glTF node of every SKEL joint ("" for
-// a synthesised tip), `gltf.bind_rotations` its bind world rotation B (wxyz).
-// What the module's decode gives (RetargetContext::decode on the module's
-// SKEL: full local rotations R', joint 0's world rotation with the facing
-// applied, and its world translation) is turned here into the pose of the
-// skin skeleton as the tools read it (tests/gltf_skeleton.hpp: joints in
-// depth-first order, node rest TRS with non-joint ancestors folded in):
-//
-//  * a skin joint j mapped to SKEL joint s takes the world rotation
-//    W_j = G'_s B_j and the world position p'_s (G', p' = FK of SKEL), so its
-//    local rotation is W_parent^T W_j = B_parent^T R'_s B_j when the parents
-//    correspond (the contract's q_node = B_p^T R' B_j), and the root's is
-//    R_y(theta) R'_0 B_0 in the frame of its (folded) parent nodes;
-//  * a re-parented foot (its skin parent is a helper, its SKEL parent the
-//    shin) is converted from its world rotation and position to its glTF
-//    parent's frame: it needs its local translation animated too;
-//  * a joint whose node rest translation is not its bind offset (the Wizard's
-//    arms differ by up to 2 cm) has its translation animated with the bind offset;
-//  * helper joints (not in gltf.nodes) keep their rest transform relative to
-//    their skin parent; a helper joint 0 (a ground bone above the module's
-//    root) keeps its rest rotation and moves so that the module's root lands on
-//    the decoded root position (so only joint 0 carries root motion);
-//  * synthesised tips have no node and are ignored.
-//
-// The skin is matched by names (every non-empty gltf.nodes name is a skin
-// joint) and by bind geometry: the skin's bind positions (from its inverse
-// bind matrices, which the caller reads: upe never sees glTF) within a tolerance
-// relative to the character's height, so a module is never used for another
-// rig. create() allocates; to_skin() does not (caller scratch).
+// glTF character modules converted to the character's skin: a module's SKEL is
+// the skin's bind pose in identity-rest form; a skin is matched to a module by
+// names and bind positions (from the inverse bind matrices the caller reads),
+// and the module's per-frame decode is turned into the skin's local rotations
+// (and translations where needed). create() allocates; to_skin() does not.
+// Contract: training/MODULE_CONTRACT.md section 3.1
+// Forms, matching and conversion rules: docs/RUNTIME.md, "retarget/gltf_module.hpp".
 #pragma once
 
 #include <algorithm>

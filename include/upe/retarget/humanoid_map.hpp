@@ -1,54 +1,9 @@
-// Automatic humanoid mapping: a skeleton's joints -> the 52 anchor joints
-// (joint_map.hpp) from the joint tree and the geometry of one representative
-// pose, with names only as tie-breakers. Load time only (allocates).
-//
-// Input: the skeleton and `world_rest`, the world position of every joint in
-// one pose (upe convention: metres, Y up; FK of the rest pose or of a first
-// animated frame). Nothing is assumed about which world axis is the
-// character's front or left.
-//
-// Algorithm:
-//  1. Helpers are set aside: roots other than the one with the largest
-//     subtree (skins with several roots: IK targets, sockets), joints named as
-//     IK poles/targets, twist/roll bones, props/sockets/weapons, end sites
-//     (leaves named "<x>_end"/"...End" or leaves at their parent's position),
-//     and joints outside the pelvis subtree that are not its ancestors.
-//  2. Pelvis: the first joint (depth-first) with two child subtrees that
-//     reach down (the legs: the two reaching lowest) and one that reaches up
-//     (the spine). Body height H = vertical extent of the main tree.
-//  3. Not a biped: two further limbs outside the legs reaching the ground, or
-//     a spine (pelvis -> chest) that runs more horizontally than up.
-//  4. Legs: the path from the leg's first joint to its deepest leaf; hip,
-//     knee, ankle = the three joints spanning the two longest consecutive
-//     bones, toe base = the next one. A leg ending at the knee (Quaternius
-//     rigs, whose foot bones are IK-driven children of the armature root)
-//     takes as ankle the joint below that knee nearest the ground (geometry).
-//  5. Spine: up from the pelvis, following the child that reaches highest,
-//     to the first joint where two laterally opposite long branches (arms)
-//     leave; that joint is spine3 (the chain's joints above the pelvis with
-//     a non-zero offset: 1 -> spine1, 2 -> spine1/3, 3+ -> spine1/2/3).
-//     Head chain: the remaining branch that reaches highest, followed while it
-//     has one child; head = its last joint (a bare leaf atop 3+ joints is
-//     the head's top; a "head"-named joint wins), neck = the one below.
-//  6. Arms: wrist = where the fingers fan out (a joint with several children
-//     near it), or, when the fan starts far from its joint (palm bones from
-//     the forearm: Quaternius), the fan joint whose finger tip is nearest the
-//     fan's centre; else the last joint. Elbow, shoulder, collar = the joints
-//     above (collar only with four or more).
-//  7. Left/right: forward = the toes' direction (ankle -> toe or foot end)
-//     plus the knees' bend, horizontal; left = up x forward (right-handed, Y
-//     up: facing +Z, left is +X). The leg and the arm nearer that side are
-//     left. Mirror names decide only when the geometry gives no clear answer.
-//  8. Fingers: chains from the wrist (and fan); the thumb is the chain
-//     pointing farthest from the hand's axis, the others are ordered from the
-//     thumb: index, middle, ring, pinky (3 or 4 of them; fewer: names
-//     decide). Phalanges 1..3 = the chain's first joints (a 4+ chain drops
-//     its metacarpal). Name rules fill finger joints geometry left open.
-//  9. Overrides win over everything (an empty skeleton joint unmaps).
-// Errors: invalid_argument / size_mismatch / non_finite / bad_skeleton for
-// bad input (empty skeleton, a parent cycle, NaN positions, a world_rest of
-// the wrong size), bad_skeleton "not a biped" for quadrupeds and the like,
-// unknown_joint listing the required joints that could not be found.
+// Automatic humanoid mapping: a skeleton's joints -> the anchor joints
+// (anchor.hpp, joint_map.hpp) from the joint tree and the geometry of one
+// representative pose (`world_rest`: metres, Y up), with names only as
+// tie-breakers. Nothing is assumed about which world axis is the character's
+// front or left. Load time only (allocates).
+// Algorithm, signals, overrides: docs/RUNTIME.md, "retarget/humanoid_map.hpp".
 #pragma once
 
 #include <algorithm>

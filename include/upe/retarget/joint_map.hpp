@@ -1,37 +1,9 @@
-// Joint mapping by name: a skeleton's joints -> the 52 anchor joints (SMPL-H
-// names, MODULE_CONTRACT.md section 1), for skeletons without a module of
-// their own (encoded through the presets). Load time only (allocates).
-//
-// A name is parsed into (side, key):
-//  1. Namespaces and paths are dropped: everything up to the last ':' or '|'
-//     ("mixamorig:LeftArm", "mixamorig1:LeftArm", "Armature|hand_l"), and the
-//     prefixes "mixamorig_", "Bip01 "/"Bip001 ", "DEF-", "b_" (Fox).
-//  2. Tokens: split at non-alphanumerics, lower->upper case changes, an
-//     upper-case run before a capitalised word ("LHip" -> L, Hip) and
-//     letter/digit changes; lower-cased; leading zeros of numbers dropped.
-//  3. Side: a token "l"/"left" or "r"/"right" anywhere ("Bip01 L Thigh",
-//     "upperarm_l", "UpperArm.L", "LeftArm", "LThumb", "lShldr"), or a
-//     single-word ASF/Daz name "l"/"r" + known key ("lfemur", "rhand").
-//  4. The other tokens joined are the key, after dropping "bend" (Daz
-//     "lThighBend"), and "hand" ("LeftHandIndex1") or Rigify's "f"
-//     ("f_index.01.L") before a finger.
-// Keys per anchor joint, in priority order (the first key present wins):
-//   pelvis: hips, pelvis, hip (unsided), root         hips (sided hip): upleg, upperleg, thigh, hip, femur
-//   knee: leg, knee, shin, calf, lowerleg, tibia  ankle: foot, ankle
-//   foot (toe base): toebase, toe, toes, ball, toe0     collar: clavicle, collar, shoulder (when no clavicle)
-//   shoulder (upper arm): arm, upperarm, shldr, humerus, shoulder (when a clavicle/collar exists)
-//   elbow: forearm, elbow, lowerarm, radius        wrist: wrist, hand
-//   neck: the neck-named joint nearest the head (neck, neck1, neck2, upperneck, lowerneck, ...)
-//   head: head
-//   spine1..3: the joints whose key contains spine, chest, abdomen, lowerback, upperback, thorax or torso
-//     between pelvis and neck with a non-zero rest offset, in chain order:
-//     spine1 = first, spine3 = last, spine2 = the middle one (3 or more).
-//   fingers: thumb, index, middle/mid, ring, pinky/little + 1..3; Godot
-//     proximal/intermediate/distal = 1/2/3 (thumb: metacarpal/proximal/distal).
-// Twist and helper joints ("lThighTwist", "IKLegPole.L") match no key.
-// Overrides win over patterns; an override with an empty skeleton joint
-// leaves that anchor joint unmapped. Required: pelvis, hips, knees, ankles,
-// shoulders, elbows, wrists, neck, head; an error lists every unmapped one.
+// Joint mapping by name: a skeleton's joints -> the anchor joints (anchor.hpp),
+// for skeletons without a module of their own (encoded through the presets).
+// A name is parsed into (side, key) and each anchor joint takes the first key
+// present from its list; overrides win. Load time only (allocates).
+// Contract: training/MODULE_CONTRACT.md section 1
+// Name parsing and keys per anchor joint: docs/RUNTIME.md, "retarget/joint_map.hpp".
 #pragma once
 
 #include <cstring>

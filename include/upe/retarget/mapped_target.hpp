@@ -1,41 +1,13 @@
 // Decoding onto a skeleton that has no module of its own (a glTF character, a
 // rig from another tool): the anchor is decoded under the character's
-// proportions, its joints are the targets of the gradient IK refiner on the
-// character's own skeleton, mapped by name (joint_map.hpp).
-//
-//   latent z --pose_decoder([z, offset_proj(character anchor offsets)])--> anchor pose A'
-//   A' --root track (scaled)--> world anchor joints --JointMap--> targets of mapped joints
-//   IkRefiner (rotations + joint 0's translation) --> local rotations, root translation
-//
-// The presets of MODULE_CONTRACT.md section 5 hold only the encoding direction
-// (f: skeleton -> anchor), so there is no network for this direction: the
-// refiner does the whole IK, starting from the rest pose turned to the
-// character's facing on a first frame and from the previous frame's solution
-// afterwards (warm start). Joints with no anchor joint (twist bones, extra
-// spine joints, fingers the anchor does not map) carry no target; the twist of
-// a bone about itself and the rotation of a mapped leaf (a head without an
-// end joint) are not observable from positions and stay where the warm start
-// has them.
-//
-// Anchor offsets of the character (anchor_offsets_from_map): per anchor bone
-// the neutral direction of the core's anchor SKEL and a length from the
-// character's rest pose: a chain of anchor bones between two mapped joints
-// shares the measured distance in proportion to the neutral lengths; bones
-// with no mapped end are the neutral lengths times the character's overall
-// scale (measured over the mapped chains).
-//
-// Size: the pose decoder runs at the neutral anchor's size (offsets / k, k =
-// summed anchor bone lengths of the character / of the neutral anchor SKEL)
-// and its joints are scaled by k, so a very small or large character stays in
-// the range of proportions the core was trained on.
-//
-// Root motion: rows are scaled by root_scale = character root height (mapped
-// pelvis above the lowest rest joint) / the source's root height (the encode
-// context's source_root_height(), or a latent sequence's), dtheta kept.
+// proportions and its joints, mapped by name (joint_map.hpp), are the targets
+// of the gradient IK refiner on the character's own skeleton.
 //
 // Models are shared and immutable; a MappedTargetContext is per group of up to
 // max_batch characters of the same skeleton. create() allocates; decode()
 // neither allocates nor throws.
+// Contract: training/MODULE_CONTRACT.md sections 1 and 2
+// Pipeline, anchor offsets, size, root motion: docs/RUNTIME.md, "retarget/mapped_target.hpp".
 #pragma once
 
 #include <chrono>

@@ -1,5 +1,5 @@
 // The trained models of training/MODULE_CONTRACT.md, loaded and validated:
-// the core (anchor autoencoder) and per-skeleton topology modules (f, g, ik).
+// the core (anchor autoencoder) and per-skeleton topology modules (to_anchor = f, from_anchor = g, ik = r).
 //
 // Loading allocates (packed weights, norm vectors, the skeleton); afterwards a
 // model is immutable and may be shared by any number of threads and
@@ -9,6 +9,7 @@
 // Every network follows the contract's one normalisation rule (section 0.1):
 //     y = MLP((x - N.input_mean) / N.input_std) * N.output_std + N.output_mean
 // with each vector optional (absent = identity).
+// Contract: training/MODULE_CONTRACT.md sections 0.1, 2 and 3
 #pragma once
 
 #include <charconv>

@@ -10,6 +10,7 @@
 //   dtheta = wrap(theta_t - theta_{t-1}) to (-pi, pi], h = P_t[r].y; frame 0: (0, 0, 0, h)
 //   and start = (x_0, z_0, theta_0).
 // Computed in double from float inputs, as numpy does (float64).
+// Contract: training/MODULE_CONTRACT.md section 0.2
 #pragma once
 
 #include <cmath>

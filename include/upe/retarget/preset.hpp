@@ -1,24 +1,14 @@
-// Presets (MODULE_CONTRACT.md section 5): encoding a skeleton that has no
-// module of its own. Its joints are mapped to a preset's anchor joints by name
-// (joint_map.hpp), the preset's network f turns the pseudo-hip normalised
-// subset into the anchor pose, and the core's encoder gives the latent, as
-// RetargetContext::encode does for a module. Decoding such a skeleton goes
+// Presets: encoding a skeleton that has no module of its own. Its joints are
+// mapped to a preset's anchor joints by name (joint_map.hpp), the preset's
+// to_anchor network turns the pseudo-hip normalised subset into the anchor
+// pose, and the core's encoder gives the latent. Decoding such a skeleton goes
 // through MappedTargetContext (presets hold only this direction).
-//
-// Pseudo-hip (section 5): m = (X[left_hip] + X[right_hip]) / 2, u =
-// unit(X[left_hip] - X[right_hip]), w = |X[left_shoulder] - X[right_shoulder]|;
-// the hips become m +- (w/2) u, the pelvis m, then the normalisation of section
-// 0.2 with root = pelvis, left/right = the pseudo hips. Root motion: the track
-// of m (so the root height of this source is m's rest height above its lowest
-// rest joint).
-//
-// Preset joints the map lacks are filled in from the mapped ones (plan_fill:
-// between neighbours, an End Site child, or continued along the parent bone),
-// so a skeleton without toes or third phalanges still uses the larger presets.
 //
 // Models are immutable and shared; a PresetEncodeContext is per group of up to
 // max_batch characters of one skeleton. create() allocates; encode /
-// encode_positions neither allocate nor throw. No foot contacts (0 bits).
+// encode_positions neither allocate nor throw.
+// Contract: training/MODULE_CONTRACT.md section 5
+// Pseudo-hip, filled-in joints: docs/RUNTIME.md, "retarget/preset.hpp".
 #pragma once
 
 #include <chrono>

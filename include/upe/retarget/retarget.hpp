@@ -1,26 +1,13 @@
-// Per-frame retargeting (MODULE_CONTRACT.md section 3, "Retarget pipeline"):
+// Per-frame retargeting between skeletons with modules: source FK ->
+// normalise -> to_anchor -> encoder -> latent; latent + target offsets ->
+// pose decoder -> from_anchor -> neural IK -> optional gradient refiner ->
+// target local rotations, with scaled root motion and foot contacts.
 //
-//   source local rotations + root --FK--> world joints --normalise--> Q_S, root motion
-//   Q_S --f_S--> anchor A --encoder--> latent [z | z_o]
-//   [z | offset_proj(target anchor offsets)] --pose_decoder--> A' --g_T--> Q_T
-//   [Q_T | target offsets, root zeroed] --ik_T--> 6D --> local rotations (End Sites identity;
-//   an ik.frame = global module's rotations are in the normalised frame: R_j = G_parent^-1 G_j)
-//   optional gradient IK refiner (FK pulled onto Q_T) --> world via the scaled root motion.
-//
-// Models (CoreModel, TopologyModel) are immutable and shared. A RetargetContext
-// holds everything a group of up to max_batch characters needs per frame:
-// MLP scratch, IK refiner and its scratch, each character's root-motion
-// history. create() allocates; encode / decode / retarget never allocate and
-// never throw. Batch forms run the MLPs once for all characters (batch B);
-// character b's data is at b * (per-character size) in every span.
-//
-// Root motion (contract 0.2): the track rows (dx, dz, dtheta, h) of the source
-// are scaled by root_scale = target root_height / source root_height (the
-// root's rest height above the lowest rest joint, i.e. leg length: of the
-// skeletons given to create(), else topology.root_height_m) (dx, dz,
-// h and the start position; dtheta kept), so a shorter character takes
-// proportionally shorter steps at the same facing and its feet stay on the
-// floor. reset() starts a new clip (the next frame is a first frame).
+// Models (CoreModel, TopologyModel) are immutable and shared; a RetargetContext
+// serves up to max_batch characters. create() allocates; encode / decode /
+// retarget never allocate and never throw.
+// Contract: training/MODULE_CONTRACT.md sections 0.2, 2 and 3
+// Pipeline and root-motion scaling: docs/RUNTIME.md, "retarget/retarget.hpp".
 #pragma once
 
 #include <chrono>

@@ -1,32 +1,12 @@
-// Sequence helpers: a whole clip to a latent sequence and a latent sequence
-// onto any skeleton. This is the interface a text-to-motion (or any other
-// latent-space) model's output goes through: per frame the pose latent z, the
-// shape latent z_o and one root-track row, plus the start frame and the root
-// height the track is measured in.
+// Sequence helpers: a whole clip to a latent sequence (per frame the pose
+// latent z, the shape latent z_o and one root-track row, plus the start and the
+// root height) and a latent sequence onto any skeleton. The interface a
+// text-to-motion (or other latent-space) model's output goes through.
 //
-//   LatentSequence (per frame t):
-//     latents[t]     [z (z_dim) | z_o (shape_dim)], the encoder's output layout;
-//                    decode reads only z (the target's own proportions replace
-//                    z_o), so a generator that has no shape may leave z_o at 0.
-//     root_track[t]  (dx, dz, dtheta, h), MODULE_CONTRACT.md section 0.2, in
-//                    the units of `root_height` (row 0: dx = dz = dtheta = 0),
-//                    plus the planted-foot bits (RootMotion::contacts) the
-//                    encoder detected; a generator that predicts foot contacts
-//                    sets them (bit 0/1 left/right ankle, 2/3 left/right toe),
-//                    0 leaves the feet to the networks.
-//     start          root position and facing at frame 0 (same units).
-//     root_height    the rest root height of the skeleton the track belongs to
-//                    (metres); decode scales the track by target root height /
-//                    root_height. 0: the decoding context's own scale is kept.
-//
-// encode_clip / decode_clip work on caller-owned spans and neither allocate nor
-// throw (the contexts' create() did all allocation); encode_sequence /
-// decode_sequence are the convenience forms that size a LatentSequence /
-// Motion first (they allocate the outputs once). Every function starts a new
-// clip on the context (reset()) and uses character slot 0, frame by frame, so
-// the results equal calling encode / decode on each frame in order.
-// decode_* take a RetargetContext (a target with a module) or a
-// MappedTargetContext (any skeleton mapped by name).
+// encode_clip / decode_clip work on caller-owned spans and neither allocate
+// nor throw; encode_sequence / decode_sequence size their outputs first.
+// Contract: training/MODULE_CONTRACT.md section 0.2
+// LatentSequence fields and call rules: docs/RUNTIME.md, "retarget/sequence.hpp".
 #pragma once
 
 #include <cstddef>
