@@ -139,41 +139,6 @@ void print_conventions(const char* role, const std::string& file, const upe::con
 }
 
 #if UPE_WITH_GLTF
-// The skin's bind pose per skin joint (W_j = M IBM_j^-1, M = the world matrix
-// of joint 0's non-joint ancestors; MODULE_CONTRACT.md 3.1): what a glTF
-// character module is matched against and converted with.
-upe::Status skin_bind_pose(const upe_example::GltfCharacter& ch, std::vector<glm::vec3>& pos,
-                           std::vector<glm::quat>& rot) {
-  namespace g = upe_test::gltf;
-  const tinygltf::Model& model = ch.model;
-  const tinygltf::Skin& skin = model.skins[static_cast<std::size_t>(ch.skin_index)];
-  std::vector<float> ibm;
-  int comps = 16;
-  if (skin.inverseBindMatrices >= 0) UPE_TRY(g::read_floats(model, skin.inverseBindMatrices, ibm, comps));
-  if (comps != 16 || (!ibm.empty() && ibm.size() != 16 * skin.joints.size()))
-    return upe::Status::error(upe::ErrorCode::bad_tensor, "inverse bind matrices: %zu floats for %zu joints",
-                              ibm.size(), skin.joints.size());
-  const std::vector<glm::dmat4> world = g::world_matrices(model, g::rest_locals(model));
-  const int a = g::node_parents(model)[static_cast<std::size_t>(ch.skin.joint_nodes[0])];
-  const glm::dmat4 M = a >= 0 ? world[static_cast<std::size_t>(a)] : glm::dmat4(1.0);
-  const std::size_t J = ch.skin.joint_nodes.size();
-  pos.resize(J);
-  rot.resize(J);
-  for (std::size_t j = 0; j < J; ++j) {
-    std::size_t k = 0;
-    while (k < skin.joints.size() && skin.joints[k] != ch.skin.joint_nodes[j]) ++k;
-    glm::dmat4 inv(1.0);
-    if (!ibm.empty())
-      for (int c = 0; c < 16; ++c)
-        glm::value_ptr(inv)[c] = static_cast<double>(ibm[16 * k + static_cast<std::size_t>(c)]);
-    const glm::dmat4 W = M * glm::inverse(inv);
-    pos[j] = glm::vec3(W[3]);
-    const glm::dmat3 R(glm::normalize(glm::dvec3(W[0])), glm::normalize(glm::dvec3(W[1])),
-                       glm::normalize(glm::dvec3(W[2])));
-    rot[j] = glm::normalize(glm::quat(glm::mat3(R)));
-  }
-  return upe::Status::ok();
-}
 
 // write_gltf_animation writes rotations and joint 0's translation; a glTF
 // module also moves joints whose translation changes (re-parented feet, a
@@ -606,7 +571,10 @@ int main(int argc, char** argv) {
   if (gltf_target) {
     std::vector<glm::vec3> bind_pos;
     std::vector<glm::quat> bind_rot;
-    if (auto st = skin_bind_pose(character, bind_pos, bind_rot); !st) return fail(target + " (bind pose)", st);
+    if (auto st =
+            upe_test::gltf::skin_bind_pose(character.model, character.skin_index, character.skin, bind_pos, bind_rot);
+        !st)
+      return fail(target + " (bind pose)", st);
     for (std::size_t i = 0; i < modules.size() && tm == nullptr; ++i) {
       if (!modules[i]->gltf_bind_form()) continue;
       upe::GltfModuleMatch gm;

@@ -39,39 +39,6 @@ bool exists(const std::string& p) {
   return false;
 }
 
-// The skin's bind pose (W_j = M IBM_j^-1, M = world matrix of joint 0's non-joint ancestors), per skin joint.
-upe::Status skin_bind(const tinygltf::Model& model, int skin_index, const g::SkinSkeleton& sk,
-                      std::vector<glm::vec3>& pos, std::vector<glm::quat>& rot) {
-  const tinygltf::Skin& skin = model.skins[static_cast<std::size_t>(skin_index)];
-  std::vector<float> ibm;
-  int comps = 16;
-  if (skin.inverseBindMatrices >= 0) UPE_TRY(g::read_floats(model, skin.inverseBindMatrices, ibm, comps));
-  if (comps != 16 || (!ibm.empty() && ibm.size() != 16 * skin.joints.size()))
-    return upe::Status::error(upe::ErrorCode::bad_tensor, "inverse bind matrices: %zu floats for %zu joints",
-                              ibm.size(), skin.joints.size());
-  const std::vector<glm::dmat4> world = g::world_matrices(model, g::rest_locals(model));
-  const std::vector<int> parent = g::node_parents(model);
-  const int a = parent[static_cast<std::size_t>(sk.joint_nodes[0])];
-  const glm::dmat4 M = a >= 0 ? world[static_cast<std::size_t>(a)] : glm::dmat4(1.0);
-  const std::size_t J = sk.joint_nodes.size();
-  pos.resize(J);
-  rot.resize(J);
-  for (std::size_t j = 0; j < J; ++j) {
-    std::size_t k = 0;
-    while (k < skin.joints.size() && skin.joints[k] != sk.joint_nodes[j]) ++k;
-    glm::dmat4 inv(1.0);
-    if (!ibm.empty())
-      for (int c = 0; c < 16; ++c)
-        glm::value_ptr(inv)[c] = static_cast<double>(ibm[16 * k + static_cast<std::size_t>(c)]);
-    const glm::dmat4 W = M * glm::inverse(inv);
-    pos[j] = glm::vec3(W[3]);
-    const glm::dmat3 R(glm::normalize(glm::dvec3(W[0])), glm::normalize(glm::dvec3(W[1])),
-                       glm::normalize(glm::dvec3(W[2])));
-    rot[j] = glm::normalize(glm::quat(glm::mat3(R)));
-  }
-  return upe::Status::ok();
-}
-
 struct Character {
   std::string name;
   upe::TopologyModel module;
@@ -103,7 +70,7 @@ struct Shipped {
       REQUIRE_MESSAGE(st.is_ok(), st.message());
       REQUIRE(
           upe_example::load_gltf_character(std::string(UPE_TEST_DATA_DIR) + "/gltf/" + n + ".glb", c->gltf).is_ok());
-      REQUIRE(skin_bind(c->gltf.model, c->gltf.skin_index, c->gltf.skin, c->bind_pos, c->bind_rot).is_ok());
+      REQUIRE(g::skin_bind_pose(c->gltf.model, c->gltf.skin_index, c->gltf.skin, c->bind_pos, c->bind_rot).is_ok());
       chars.push_back(std::move(c));
     }
     ok = !chars.empty();
