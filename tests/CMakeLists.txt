@@ -15,6 +15,8 @@ add_executable(upe_tests doctest_main.cpp allocation_counter.cpp ${upe_test_sour
 target_link_libraries(upe_tests PRIVATE upe::upe doctest::doctest)
 if(TinyGLTF_FOUND)
   target_link_libraries(upe_tests PRIVATE TinyGLTF::TinyGLTF)
+  # For test files that are not glTF tests as a whole but have glTF cases (test_humanoid_map.cpp).
+  target_compile_definitions(upe_tests PRIVATE UPE_TESTS_HAVE_GLTF=1)
 endif()
 target_compile_definitions(upe_tests PRIVATE UPE_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
                                              UPE_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")

@@ -12,7 +12,7 @@
 #include <string>
 #include <vector>
 
-#if __has_include(<tiny_gltf.h>)
+#if UPE_TESTS_HAVE_GLTF  // tests/CMakeLists.txt: tinygltf found and linked
 #include "gltf_skeleton.hpp"
 #define UPE_HMAP_HAVE_GLTF 1
 #endif
