@@ -162,7 +162,7 @@ struct FkJob {
                                       const glm::vec3* root_t, glm::vec3* out_p, glm::quat* out_q) {
     Chain chain;  // used only when out_q is null
     for (int j = 0; j < n; ++j) {
-      glm::quat q;
+      glm::quat q(1, 0, 0, 0);  // set by normalised(); initialised for GCC -O3 -Wmaybe-uninitialized
       UPE_TRY(normalised(local_q[j], j, q));
       glm::vec3 t = (j == 0 && root_t != nullptr) ? *root_t : local_t[j];
       if (!is_finite(t)) return Status::error(ErrorCode::non_finite, "FkJob: translation of joint %d is non-finite", j);
@@ -170,12 +170,12 @@ struct FkJob {
       if (p >= j)  // cheap, and it keeps an unvalidated skeleton from looping or reading ahead
         return Status::error(ErrorCode::bad_skeleton, "FkJob: joint %d has parent %d (validate the skeleton first)", j,
                              p);
-      glm::quat w;
+      glm::quat w(1, 0, 0, 0);
       if (p < 0) {
         w = q;
         out_p[j] = t;
       } else {
-        glm::quat wp;
+        glm::quat wp(1, 0, 0, 0);
         if (out_q != nullptr) {
           wp = out_q[p];
         } else if (!chain.find(p, wp)) {
